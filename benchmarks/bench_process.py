@@ -3,7 +3,7 @@
 The trial is simulated once into a cache folder (a city loop repeated for an hour). Each filter
 variant runs in its own process so that numba compilation (cached on disk after the first run)
 and peak memory are measured per variant; the first, compiling run is discarded. Prints data
-seconds, wall seconds, real-time factor and peak RSS.
+seconds, wall seconds, real-time factor and peak RSS. One core: ``NUMBA_NUM_THREADS=1``.
 """
 
 from __future__ import annotations
@@ -41,7 +41,8 @@ def scenario(path: Path) -> None:
     path.write_text(yaml.safe_dump(sc))
 
 
-def run_variant(trial: Path, kind: str, coupling: str, states: int, out: Path) -> dict:
+def run_variant(trial: Path, kind: str, coupling: str, states: int, out: Path, threads: int = 1) -> dict:
+    """One ``process`` run in its own process; ``threads`` = NUMBA_NUM_THREADS (the UKF's sigma-point loop)."""
     code = f"""
 import json, resource, time
 from pathlib import Path
@@ -53,16 +54,22 @@ r = run(cfg).report
 r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(json.dumps({{k: r[k] for k in ("timing", "peak_rss_mb")}}))
 """
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    env = {**os.environ, "NUMBA_NUM_THREADS": str(threads)}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "demo.yaml"
 
 
-def main() -> None:
+def bench_cache() -> Path:
     cache = Path(os.environ.get("INSGNSS_BENCH_CACHE", Path(tempfile.gettempdir()) / "insgnss-bench"))
     cache.mkdir(parents=True, exist_ok=True)
+    return cache
+
+
+def bench_trial(cache: Path) -> Path:
+    """The simulated benchmark trial (simulated on first use, then kept in the cache folder)."""
     sim = cache / f"process_{HOURS:g}h"
     if not (sim / "trial.h5").exists():
         from insgnss_cli.simulate.run import run_scenario
@@ -73,14 +80,23 @@ def main() -> None:
         t = time.perf_counter()
         run_scenario(load_model(Scenario, cache / "process_scenario.yaml"), sim)
         print(f"simulated the benchmark trial in {time.perf_counter() - t:.0f} s: {sim / 'trial.h5'}")
+    return sim / "trial.h5"
+
+
+def main() -> None:
+    cache = bench_cache()
+    trial = bench_trial(cache)
     for kind, coupling, states in VARIANTS:
         out = cache / f"out_{kind}_{coupling}_{states}"
-        run_variant(sim / "trial.h5", kind, coupling, states, out)  # compile / warm the numba cache
-        r = run_variant(sim / "trial.h5", kind, coupling, states, out)
-        t = r["timing"]
-        print(f"process {kind.upper()} {coupling.upper()} {states} states: data {t['data_s']:.0f} s, "
-              f"wall {t['wall_s']:.2f} s, real-time factor {t['realtime_factor']:.0f}x, "
-              f"peak RSS {r['peak_rss_mb']:.0f} MB")
+        cores = os.cpu_count() or 1
+        for threads in (1, cores) if kind == "ukf" and cores > 1 else (1,):
+            run_variant(trial, kind, coupling, states, out, threads)  # compile / warm the numba cache
+            r = run_variant(trial, kind, coupling, states, out, threads)
+            t = r["timing"]
+            on = "one core" if threads == 1 else f"{threads} threads"
+            print(f"process {kind.upper()} {coupling.upper()} {states} states ({on}): data {t['data_s']:.0f} s, "
+                  f"wall {t['wall_s']:.2f} s, real-time factor {t['realtime_factor']:.0f}x, "
+                  f"peak RSS {r['peak_rss_mb']:.0f} MB")
 
 
 if __name__ == "__main__":

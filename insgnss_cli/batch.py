@@ -6,7 +6,8 @@ returns the report dict of its run or a one-line error. Results come back in job
 order the workers finish in.
 
 Local runs use a :class:`concurrent.futures.ProcessPoolExecutor` (``--workers``, default
-``os.cpu_count()``; how its workers start: :func:`_pool_context`); ``--workers 1`` runs in this
+``os.cpu_count()``; how its workers start: :func:`_pool_context`; the workers share the cores for
+the UKF's threaded sigma-point loop, :mod:`insgnss_cli.threads`); ``--workers 1`` runs in this
 process, one after another. With
 ``--scheduler tcp://HOST:PORT`` the jobs go to a running Dask cluster through
 :class:`dask.distributed.Client` (optional extra ``insgnss[dask]``); the workers need insgnss
@@ -38,7 +39,7 @@ import yaml
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from insgnss_cli import __version__
+from insgnss_cli import __version__, threads
 from insgnss_cli.config import Config, TextSource, apply_overrides, resolve_paths
 from insgnss_cli.errors import InputError
 from insgnss_cli.store import sha256_file
@@ -169,7 +170,8 @@ def run_job(name: str, config: dict[str, Any], folder: str | Path) -> dict | str
 
 def _timed(job: Job) -> tuple[dict | str, float]:
     t = time.perf_counter()
-    result = run_job(job.name, job.config, job.folder)
+    with threads.running_job():
+        result = run_job(job.name, job.config, job.folder)
     return result, time.perf_counter() - t
 
 
@@ -249,7 +251,10 @@ def _collect(jobs: Sequence[Job], done: Iterable, index_of: Callable[[Any], int]
 def _run_pool(jobs: Sequence[Job], workers: int, console: Console | None) -> list[Outcome]:
     import insgnss_cli.pipeline  # noqa: F401 — forked workers inherit it
 
-    with ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context()) as pool:
+    ctx = _pool_context()
+    running = ctx.Value("i", 0)  # jobs running now: the workers divide the cores by it (threads.budget)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=threads.share_cores,
+                             initargs=(running, os.cpu_count() or 1)) as pool:
         futures = {pool.submit(_timed, job): i for i, job in enumerate(jobs)}  # workers start before the bar's thread
         with progress_bar(console, len(jobs)) as on_done:
             return _collect(jobs, as_completed(futures), futures.__getitem__, Future.result, on_done)

@@ -55,7 +55,8 @@ def write_outputs(cfg: Config, config_text: str, trial: Trial, solution: dict, l
             errors = None
     windows_abs = [(t0 + a, t0 + b) for a, b in gnss_info["outage_windows_s"]]
     drifts = outage_drift(errors, windows_abs) if errors is not None else []
-    timing = {**timing, "realtime_factor": timing["data_s"] / timing["wall_s"] if timing["wall_s"] > 0 else None}
+    timing = {**timing, "realtime_factor": timing["data_s"] / timing["wall_s"] if timing["wall_s"] > 0 else None,
+              "threads": loop.threads}
     filter_info = {"kind": cfg.filter.kind, "coupling": cfg.filter.coupling, "states": cfg.filter.states}
     if cfg.filter.kind == "ukf":
         filter_info["ukf"] = cfg.filter.ukf.model_dump()

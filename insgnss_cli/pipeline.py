@@ -19,7 +19,7 @@ from insgnss_cli.convert import Sources, convert
 from insgnss_cli.errors import InputError
 from insgnss_cli.estimation.constraints import nhc_model
 from insgnss_cli.estimation.initialize import initialize
-from insgnss_cli.estimation.lc import LcMeasurement, enu_cov_to_ecef, lc_model
+from insgnss_cli.estimation.lc import LcMeasurement, enu_cov_to_ecef, lc_model, lc_residuals_batch
 from insgnss_cli.estimation.loop import Epoch, LoopOutput, LoopSettings, run_filter
 from insgnss_cli.estimation.states import layout as state_layout
 from insgnss_cli.estimation.tc import TcEpoch, TcSettings, tc_epochs, tc_innovations_batch, tc_model
@@ -268,7 +268,11 @@ class _TcModel:
 
 
 def _lc_closure(layout, lever, m: LcMeasurement):
-    return lambda nav, omega_b, clock: lc_model(nav, omega_b, layout, lever, m)
+    def model(nav, omega_b, clock):
+        return lc_model(nav, omega_b, layout, lever, m)
+
+    model.batch = lambda navs, omega_b, clocks: lc_residuals_batch(navs, omega_b, lever, m)  # UKF sigma points
+    return model
 
 
 def _nhc_closure(layout, sigma: float, min_speed: float):

@@ -3,11 +3,14 @@ and convergence from large initial heading errors (simulated sample drive, known
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 from conftest import ROOT
 
+from insgnss_cli import threads
 from insgnss_cli.cli import load_config
+from insgnss_cli.estimation import kernels
 from insgnss_cli.estimation.states import layout
 from insgnss_cli.estimation.ukf import SigmaPoints, candidate_errors, candidates, ukf_weights
 from insgnss_cli.evaluate.metrics import errors_vs_reference
@@ -45,6 +48,45 @@ def test_sigma_points_round_trip_through_the_full_state(states, coupling):
     clock = np.array([1.0e5, 20.0])
     navs, senss, clocks = candidates(nav, sens, clock, X, L)
     np.testing.assert_allclose(candidate_errors(navs, senss, clocks, L), X, atol=1e-9)
+
+
+def test_threaded_sigma_point_propagation_equals_the_serial_one():
+    """The parallel kernel gives bit-identical candidates (they are independent of each other)."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 2.0, 0.01)
+    dtheta, dvel = rng.normal(0, 1e-3, (len(t), 3)), rng.normal(0, 1e-2, (len(t), 3)) + [0, 0, 0.098]
+    lat, lon = np.radians(45.0), np.radians(7.6)
+    q = euler_to_q_b_e(0.02, -0.03, 1.0, lat, lon)
+    nav = np.concatenate((geodetic_to_ecef(lat, lon, 200.0), quat_to_dcm(q) @ [0.0, 10.0, 0.0], q))
+    navs = nav + rng.normal(0, 1e-6, (31, 10))
+    prevs, senss = rng.normal(0, 1e-4, (31, 6)), rng.normal(0, 1e-5, (31, 18))
+    out = []
+    for kernel in (kernels.propagate_points, kernels.propagate_points_parallel):
+        n, p, s = navs.copy(), prevs.copy(), senss.copy()
+        kernel(t, dtheta, dvel, 0.013, 1.537, 2, n, p, s)  # starts and stops inside samples
+        out.append((n, p))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+    assert not np.allclose(out[0][0][:, :3], navs[:, :3])  # the candidates did move
+
+
+def test_pool_workers_divide_the_cores_by_the_running_jobs(monkeypatch):
+    import multiprocessing
+
+    monkeypatch.setattr(threads, "_running", None)
+    assert threads.budget() == numba.config.NUMBA_NUM_THREADS  # a plain run: numba's thread count
+    running = multiprocessing.get_context("fork").Value("i", 0)
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 8)
+    threads.share_cores(running, 8)
+    with threads.running_job():
+        assert threads.budget() == 8  # alone: every core
+        running.value += 3  # three other workers busy
+        assert threads.budget() == 2
+        running.value += 6
+        assert threads.budget() == 1
+        running.value -= 9
+    assert running.value == 0
+    assert threads.budget() == 8
 
 
 def test_cholesky_repair_is_counted():

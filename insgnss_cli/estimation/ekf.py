@@ -6,11 +6,12 @@ from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
+from numba import njit
 from scipy.stats import chi2
 
 from insgnss_cli.errors import InputError
-from insgnss_cli.estimation.states import StateLayout
-from insgnss_cli.nav.frames import quat_multiply, quat_normalize, quat_to_rotvec, rotvec_to_quat
+from insgnss_cli.estimation.states import I_ATT, I_BA, I_BA_TON, I_BG, I_BG_TON, I_POS, I_SA, I_SG, I_VEL, StateLayout
+from insgnss_cli.nav.frames import quat_conjugate, quat_multiply, quat_normalize, quat_to_rotvec, rotvec_to_quat
 
 
 class FilterDivergence(InputError):
@@ -92,38 +93,58 @@ def screen_rows(inn: Innovation, gate_1dof: float) -> np.ndarray:
     return inn.z**2 <= gate_1dof * np.diag(inn.S)
 
 
-def feedback(nav: np.ndarray, sens: np.ndarray, dx: np.ndarray, layout: StateLayout) -> None:
+@njit(cache=True)
+def feedback_into(nav: np.ndarray, sens: np.ndarray, dx: np.ndarray, off: np.ndarray) -> None:
     """Apply an error-state correction to the navigation state and the sensor estimates (closed
     loop, thesis §4.1.3); the error state is then zero. Errors are estimate − truth; sensor
-    states are the errors left in the compensated output (see ``states``)."""
-    nav[0:3] -= dx[layout["pos"]]
-    nav[3:6] -= dx[layout["vel"]]
+    states are the errors left in the compensated output (see ``states``). ``off`` =
+    :meth:`StateLayout.offsets` (compiled: the UKF applies it to every sigma point)."""
+    p, v, a = off[I_POS], off[I_VEL], off[I_ATT]
+    nav[0:3] -= dx[p : p + 3]
+    nav[3:6] -= dx[v : v + 3]
     # Ĉ = (I + [ψ×]) C  →  C = (I − [ψ×]) Ĉ: rotate the e-frame side by −ψ
-    nav[6:10] = quat_normalize(quat_multiply(rotvec_to_quat(-dx[layout["att"]]), nav[6:10]))
+    nav[6:10] = quat_normalize(quat_multiply(rotvec_to_quat(-dx[a : a + 3]), nav[6:10]))
     # f̂ = (f̃ − b̂Δt)/(1 + ŝ): removing a residual x_b from f̂ means b̂ += x_b (1 + ŝ)
-    for block, i, s in (("ba", 0, 12), ("bg", 3, 15), ("ba_ton", 6, 12), ("bg_ton", 9, 15)):
-        if block in layout:
-            sens[i : i + 3] += dx[layout[block]] * (1.0 + sens[s : s + 3])
-    for block, i in (("sa", 12), ("sg", 15)):
-        if block in layout:
-            sens[i : i + 3] = (1.0 + sens[i : i + 3]) * (1.0 + dx[layout[block]]) - 1.0
+    for block, i, s in ((I_BA, 0, 12), (I_BG, 3, 15), (I_BA_TON, 6, 12), (I_BG_TON, 9, 15)):
+        o = off[block]
+        if o >= 0:
+            sens[i : i + 3] += dx[o : o + 3] * (1.0 + sens[s : s + 3])
+    for block, i in ((I_SA, 12), (I_SG, 15)):
+        o = off[block]
+        if o >= 0:
+            sens[i : i + 3] = (1.0 + sens[i : i + 3]) * (1.0 + dx[o : o + 3]) - 1.0
+
+
+def feedback(nav: np.ndarray, sens: np.ndarray, dx: np.ndarray, layout: StateLayout) -> None:
+    """:func:`feedback_into` with the offsets of ``layout``."""
+    feedback_into(nav, sens, dx, layout.offsets())
+
+
+@njit(cache=True)
+def error_into(nav: np.ndarray, sens: np.ndarray, nav_true: np.ndarray, sens_true: np.ndarray, off: np.ndarray,
+               dx: np.ndarray) -> None:
+    """The error state δx with ``feedback_into(nav, sens, δx)`` = (nav_true, sens_true): the inverse
+    of :func:`feedback_into` (used to express sigma points relative to the nominal state); written
+    into the blocks of ``dx`` that ``off`` names."""
+    p, v, a = off[I_POS], off[I_VEL], off[I_ATT]
+    dx[p : p + 3] = nav[0:3] - nav_true[0:3]
+    dx[v : v + 3] = nav[3:6] - nav_true[3:6]
+    dx[a : a + 3] = -quat_to_rotvec(quat_multiply(nav_true[6:10], quat_conjugate(nav[6:10])))
+    for block, i, s in ((I_BA, 0, 12), (I_BG, 3, 15), (I_BA_TON, 6, 12), (I_BG_TON, 9, 15)):
+        o = off[block]
+        if o >= 0:
+            dx[o : o + 3] = (sens_true[i : i + 3] - sens[i : i + 3]) / (1.0 + sens[s : s + 3])
+    for block, i in ((I_SA, 12), (I_SG, 15)):
+        o = off[block]
+        if o >= 0:
+            dx[o : o + 3] = (1.0 + sens_true[i : i + 3]) / (1.0 + sens[i : i + 3]) - 1.0
 
 
 def error_between(nav: np.ndarray, sens: np.ndarray, nav_true: np.ndarray, sens_true: np.ndarray,
                   layout: StateLayout) -> np.ndarray:
-    """The error state δx with ``feedback(nav, sens, δx)`` = (nav_true, sens_true): the inverse of
-    :func:`feedback` (used to express sigma points relative to the nominal state)."""
+    """:func:`error_into` as a new array of ``layout``'s size."""
     dx = np.zeros(layout.n)
-    dx[layout["pos"]] = nav[0:3] - nav_true[0:3]
-    dx[layout["vel"]] = nav[3:6] - nav_true[3:6]
-    q_rel = quat_multiply(nav_true[6:10], nav[6:10] * np.array([1.0, -1.0, -1.0, -1.0]))
-    dx[layout["att"]] = -quat_to_rotvec(q_rel)
-    for block, i, s in (("ba", 0, 12), ("bg", 3, 15), ("ba_ton", 6, 12), ("bg_ton", 9, 15)):
-        if block in layout:
-            dx[layout[block]] = (sens_true[i : i + 3] - sens[i : i + 3]) / (1.0 + sens[s : s + 3])
-    for block, i in (("sa", 12), ("sg", 15)):
-        if block in layout:
-            dx[layout[block]] = (1.0 + sens_true[i : i + 3]) / (1.0 + sens[i : i + 3]) - 1.0
+    error_into(nav, sens, nav_true, sens_true, layout.offsets(), dx)
     return dx
 
 

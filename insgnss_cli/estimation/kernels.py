@@ -17,7 +17,7 @@ measurements are processed at their own times, not snapped to IMU epochs.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from insgnss_cli.estimation.process import discretize, error_dynamics
 from insgnss_cli.nav.frames import quat_to_dcm
@@ -50,22 +50,35 @@ def _advance(dtheta_k: np.ndarray, dvel_k: np.ndarray, share: float, step: float
 
 
 @njit(cache=True)
+def _propagate_point(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_from: float, t_stop: float,
+                     k_next: int, nav: np.ndarray, prev: np.ndarray, sens: np.ndarray) -> None:
+    """Advance one state candidate from ``t_from`` to ``t_stop`` with the sample splitting of :func:`propagate`."""
+    n_samples = t.shape[0]
+    k, t_cur = k_next, t_from
+    while k < n_samples and t_cur < t_stop:
+        t_to = min(t[k], t_stop)
+        if t_to > t_cur:
+            _advance(dtheta[k], dvel[k], (t_to - t_cur) / (t[k] - t[k - 1]), t_to - t_cur, nav, prev, sens)
+            t_cur = t_to
+        if t_to < t[k]:
+            break
+        k += 1
+
+
+@njit(cache=True)
 def propagate_points(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_from: float, t_stop: float,
                      k_next: int, navs: np.ndarray, prevs: np.ndarray, senss: np.ndarray) -> None:
-    """Advance many state candidates (sigma points; rows of navs/prevs/senss) from ``t_from`` to
-    ``t_stop`` through the same increments, with the same sample splitting as :func:`propagate`."""
-    n_samples = t.shape[0]
+    """Advance many state candidates (sigma points; rows of navs/prevs/senss) through the same increments."""
     for j in range(navs.shape[0]):
-        k, t_cur = k_next, t_from
-        while k < n_samples and t_cur < t_stop:
-            t_to = min(t[k], t_stop)
-            if t_to > t_cur:
-                _advance(dtheta[k], dvel[k], (t_to - t_cur) / (t[k] - t[k - 1]), t_to - t_cur, navs[j], prevs[j],
-                         senss[j])
-                t_cur = t_to
-            if t_to < t[k]:
-                break
-            k += 1
+        _propagate_point(t, dtheta, dvel, t_from, t_stop, k_next, navs[j], prevs[j], senss[j])
+
+
+@njit(cache=True, parallel=True)
+def propagate_points_parallel(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_from: float, t_stop: float,
+                              k_next: int, navs: np.ndarray, prevs: np.ndarray, senss: np.ndarray) -> None:
+    """:func:`propagate_points` with the candidates shared among numba's threads (they are independent)."""
+    for j in prange(navs.shape[0]):
+        _propagate_point(t, dtheta, dvel, t_from, t_stop, k_next, navs[j], prevs[j], senss[j])
 
 
 @njit(cache=True)

@@ -83,11 +83,23 @@ def lc_model(nav: np.ndarray, omega_ib_b: np.ndarray, layout: StateLayout, lever
     ant = antenna(nav, omega_ib_b, lever_b)
     H_pos, H_vel = antenna_jacobians(ant, omega_ib_b, lever_b, layout)
     if meas.v_e is None:
-        return ant.r_e - meas.r_e, H_pos, meas.R_pos, ["pos"] * 3
+        return _residuals(ant, meas), H_pos, meas.R_pos, ["pos"] * 3
     R = np.zeros((6, 6))
     R[:3, :3], R[3:, 3:] = meas.R_pos, meas.R_vel
-    return (np.concatenate((ant.r_e - meas.r_e, ant.v_e - meas.v_e)), np.vstack((H_pos, H_vel)), R,
-            ["pos"] * 3 + ["vel"] * 3)
+    return _residuals(ant, meas), np.vstack((H_pos, H_vel)), R, ["pos"] * 3 + ["vel"] * 3
+
+
+def lc_residuals_batch(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray,
+                       meas: LcMeasurement) -> np.ndarray:
+    """z = h(x_i) − y (M, 3 or 6) of many candidate states at once (the UKF's sigma points), in
+    the row order of :func:`lc_model`."""
+    return _residuals(antenna(navs, omega_ib_b, lever_b), meas)
+
+
+def _residuals(ant: Antenna, meas: LcMeasurement) -> np.ndarray:
+    """Predicted minus measured antenna position (and velocity, when measured): eq. 4.18."""
+    dr = ant.r_e - meas.r_e
+    return dr if meas.v_e is None else np.concatenate((dr, ant.v_e - meas.v_e), axis=-1)
 
 
 def lc_prediction(nav: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

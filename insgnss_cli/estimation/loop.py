@@ -10,8 +10,10 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
+from insgnss_cli import threads
 from insgnss_cli.estimation import kernels
 from insgnss_cli.estimation.ekf import Innovation, apply_update, check_health, feedback, gate_threshold, screen_rows
 from insgnss_cli.estimation.initialize import Initial
@@ -54,6 +56,7 @@ class LoopOutput:
     gating: dict[str, int] = field(default_factory=dict)
     updates: int = 0
     clock: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (t, c·dt_r, c·ḋt_r) at updates
+    threads: int = 1  # most threads the UKF sigma-point loop ran on (threads.budget)
 
 
 def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initial, epochs: Sequence[Epoch],
@@ -77,6 +80,7 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     tested = rejected = forced = streak = updates = rows_rejected = 0
     clock = np.zeros(2) if clock0 is None else np.asarray(clock0, dtype=float).copy()
     clock_rec: list[tuple[float, float, float]] = []
+    threads_used = [1]  # most threads the sigma-point loop ran on
 
     sigma = SigmaPoints(ukf_weights(layout.n, *ukf)) if ukf is not None else None
     dummy = (np.zeros(1), np.zeros((1, 10)), np.zeros((1, layout.n), np.float32), np.zeros((1, 3, 3, 3), np.float32),
@@ -100,7 +104,13 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
         Q, nav_q, prev_q, cur_q, acc_q = np.zeros_like(P), nav.copy(), prev.copy(), cur.copy(), acc.copy()
         propagate(t_stop, nav, prev, P, cur, acc, (out_t, out_nav, out_pdiag, out_pblk, out_sens), s.out_every)
         propagate(t_stop, nav_q, prev_q, Q, cur_q, acc_q, dummy, 1 << 62)  # process noise accumulated over the step
-        kernels.propagate_points(t, dtheta, dvel, t_from, t_stop, k_next, navs[1:], prevs[1:], senss[1:])
+        n_threads = threads.budget()
+        if n_threads > 1:
+            numba.set_num_threads(n_threads)
+            kernels.propagate_points_parallel(t, dtheta, dvel, t_from, t_stop, k_next, navs[1:], prevs[1:], senss[1:])
+        else:
+            kernels.propagate_points(t, dtheta, dvel, t_from, t_stop, k_next, navs[1:], prevs[1:], senss[1:])
+        threads_used[0] = max(threads_used[0], n_threads)
         navs[0] = nav
         clocks[:, 0] += clocks[:, 1] * (t_stop - t_from)
         mean, cov = sigma.mean_cov(candidate_errors(navs, senss, clocks, layout))
@@ -163,7 +173,7 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     counts = {"tested": tested, "rejected": rejected, "forced_after_streak": forced, "rows_rejected": rows_rejected,
               "ukf_cholesky_repairs": sigma.repairs if sigma else 0}
     return LoopOutput(out_t[:m], out_nav[:m], out_pdiag[:m], out_pblk[:m], out_sens[:m], n_sats, innov, counts,
-                      updates, np.asarray(clock_rec).reshape(-1, 3))
+                      updates, np.asarray(clock_rec).reshape(-1, 3), threads_used[0])
 
 
 def _record(rec: dict, t: float, inn: Innovation, accepted: bool, nav: np.ndarray) -> None:

@@ -21,9 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from insgnss_cli.estimation.ekf import Innovation, error_between, feedback
-from insgnss_cli.estimation.states import StateLayout
+from insgnss_cli.estimation.ekf import Innovation, error_into, feedback_into
+from insgnss_cli.estimation.states import I_CLK, I_CLK_DRIFT, StateLayout
 
 
 @dataclass(frozen=True)
@@ -77,21 +78,35 @@ def candidates(nav: np.ndarray, sens: np.ndarray, clock: np.ndarray, X: np.ndarr
     """Full-state candidates x_i = feedback(x̂, X_i) for every sigma-point error row of X."""
     navs, senss = np.tile(nav, (len(X), 1)), np.tile(sens, (len(X), 1))
     clocks = np.tile(clock, (len(X), 1))
-    for i in range(1, len(X)):
-        feedback(navs[i], senss[i], X[i], layout)
-        if "clk" in layout:
-            clocks[i] -= X[i][[layout.offset("clk"), layout.offset("clk_drift")]]
+    _candidates_into(navs, senss, clocks, X, layout.offsets())
     return navs, senss, clocks
+
+
+@njit(cache=True)
+def _candidates_into(navs: np.ndarray, senss: np.ndarray, clocks: np.ndarray, X: np.ndarray, off: np.ndarray) -> None:
+    c, d = off[I_CLK], off[I_CLK_DRIFT]
+    for i in range(1, X.shape[0]):
+        feedback_into(navs[i], senss[i], X[i], off)
+        if c >= 0:
+            clocks[i, 0] -= X[i, c]
+            clocks[i, 1] -= X[i, d]
 
 
 def candidate_errors(navs: np.ndarray, senss: np.ndarray, clocks: np.ndarray, layout: StateLayout) -> np.ndarray:
     """Errors of the nominal (row 0) with respect to every candidate: rows δx_i."""
     e = np.zeros((len(navs), layout.n))
-    for i in range(1, len(navs)):
-        e[i] = error_between(navs[0], senss[0], navs[i], senss[i], layout)
-        if "clk" in layout:
-            e[i][[layout.offset("clk"), layout.offset("clk_drift")]] = clocks[0] - clocks[i]
+    _errors_into(navs, senss, clocks, layout.offsets(), e)
     return e
+
+
+@njit(cache=True)
+def _errors_into(navs: np.ndarray, senss: np.ndarray, clocks: np.ndarray, off: np.ndarray, e: np.ndarray) -> None:
+    c, d = off[I_CLK], off[I_CLK_DRIFT]
+    for i in range(1, navs.shape[0]):
+        error_into(navs[0], senss[0], navs[i], senss[i], off, e[i])
+        if c >= 0:
+            e[i, c] = clocks[0, 0] - clocks[i, 0]
+            e[i, d] = clocks[0, 1] - clocks[i, 1]
 
 
 def ukf_innovation(P: np.ndarray, nav: np.ndarray, sens: np.ndarray, clock: np.ndarray, model, omega_b: np.ndarray,
