@@ -89,6 +89,25 @@ def test_pool_workers_divide_the_cores_by_the_running_jobs(monkeypatch):
     assert threads.budget() == 8
 
 
+def test_a_wide_attitude_spread_is_narrowed_and_keeps_the_covariance():
+    """A 90° heading σ (27 states, α = 0.5: points at 2.6σ = 234°, past π) is drawn with α' < α so
+    that no attitude error exceeds π/2: the round trip is exact and the weighted covariance is P."""
+    L = layout(27, "lc")
+    lat, lon = np.radians(45.0), np.radians(7.6)
+    q = euler_to_q_b_e(0.0, 0.0, 1.0, lat, lon)
+    nav = np.concatenate((geodetic_to_ecef(lat, lon, 200.0), quat_to_dcm(q) @ [0.0, 10.0, 0.0], q))
+    P = np.diag(np.full(L.n, 1e-6))
+    P[L["att"], L["att"]] = np.diag(np.radians([1.0, 1.0, 90.0]) ** 2)
+    sp = SigmaPoints(ukf_weights(L.n, 0.5, 2.0, 0.0), L["att"])
+    X = sp.draw(P)
+    assert sp.narrowed == 1 and np.linalg.norm(X[:, L["att"]], axis=1).max() == pytest.approx(np.pi / 2)
+    e = candidate_errors(*candidates(nav, np.zeros(18), np.zeros(2), X, L), L)
+    np.testing.assert_allclose(e, X, atol=1e-9)
+    mean, cov = sp.mean_cov(e)
+    np.testing.assert_allclose(mean, 0.0, atol=1e-12)
+    np.testing.assert_allclose(cov, P, rtol=1e-6, atol=1e-15)  # position: float roundoff in ECEF
+
+
 def test_cholesky_repair_is_counted():
     sp = SigmaPoints(ukf_weights(3, 1.0, 2.0, 0.0))
     X = sp.draw(np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))  # not positive definite
@@ -144,6 +163,6 @@ def test_ukf_converges_from_a_90_degree_heading_error_where_the_ekf_does_not(tmp
     assert _heading_convergence(90.0, "ekf", tmp_path / "e") > 100.0
 
 
-@pytest.mark.xfail(strict=True, reason="measured: the UKF (α = 0.5) does not settle below 2° until 287 s at 60°")
-def test_ukf_converges_from_a_60_degree_heading_error(tmp_path):
-    assert _heading_convergence(60.0, "ukf", tmp_path) < 30.0
+@pytest.mark.parametrize("heading_error", [30.0, 60.0])
+def test_ukf_converges_from_30_and_60_degree_heading_errors(heading_error, tmp_path):
+    assert _heading_convergence(heading_error, "ukf", tmp_path) < 30.0

@@ -82,7 +82,7 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     clock_rec: list[tuple[float, float, float]] = []
     threads_used = [1]  # most threads the sigma-point loop ran on
 
-    sigma = SigmaPoints(ukf_weights(layout.n, *ukf)) if ukf is not None else None
+    sigma = SigmaPoints(ukf_weights(layout.n, *ukf), layout["att"]) if ukf is not None else None
     dummy = (np.zeros(1), np.zeros((1, 10)), np.zeros((1, layout.n), np.float32), np.zeros((1, 3, 3, 3), np.float32),
              np.zeros((1, 18)))
 
@@ -171,7 +171,8 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     n_sats = np.where(idx >= 0, np.asarray(sat_n, dtype=int)[np.maximum(idx, 0)] if sat_n else 0, 0)
     innov = {k: np.asarray(v) for k, v in rec.items()}
     counts = {"tested": tested, "rejected": rejected, "forced_after_streak": forced, "rows_rejected": rows_rejected,
-              "ukf_cholesky_repairs": sigma.repairs if sigma else 0}
+              "ukf_cholesky_repairs": sigma.repairs if sigma else 0,
+              "ukf_narrowed_draws": sigma.narrowed if sigma else 0}
     return LoopOutput(out_t[:m], out_nav[:m], out_pdiag[:m], out_pblk[:m], out_sens[:m], n_sats, innov, counts,
                       updates, np.asarray(clock_rec).reshape(-1, 3), threads_used[0])
 

@@ -14,10 +14,21 @@ rate), z̄ = Σ Wm z_i, S = Σ Wc (z_i − z̄)(z_i − z̄)ᵀ + R, Pxz = Σ Wc
 Scaled UT (eqs 3.24–3.26): λ = α²(n + κ) − n, points 0, ±√(n + λ)·columns of chol(P);
 Wm0 = λ/(n + λ), Wc0 = Wm0 + 1 − α² + β, Wi = 1/(2(n + λ)). Cholesky failure is repaired by
 clipping the eigenvalues of P to a small positive floor (counted in the report).
+
+Attitude reach: a sigma point's attitude error is a rotation vector, applied as a rotation. The
+spread √(n + λ)·σ = α√n·σ grows with the state count (27 states, α = 0.5: 2.6σ), so a large
+heading σ puts points near or past ±180°: past π the rotation vector comes back wrapped (the
+round trip through feedback/error_between no longer returns the point, and the sample covariance
+shrinks), and beyond π/2 a point's rotation turns the specific force and lever arm past the
+perpendicular, so the statistical linearization of the error dynamics drops to sin(ψ)/ψ of the
+local one (0.15 at 156°) and the update overshoots. Such a draw is narrowed to the scaled UT with
+α' = s·α, s = ψ_max/(largest attitude error of a point), ψ_max = π/2 (eqs 3.24–3.26 with α'):
+mean and covariance stay exact to second order, only the sampling is kept local (counted).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,12 +37,17 @@ from numba import njit
 from insgnss_cli.estimation.ekf import Innovation, error_into, feedback_into
 from insgnss_cli.estimation.states import I_CLK, I_CLK_DRIFT, StateLayout
 
+ATT_REACH_MAX = math.pi / 2  # rad: largest attitude error a sigma point may carry (module docstring)
+
 
 @dataclass(frozen=True)
 class Weights:
     lam: float
     wm: np.ndarray
     wc: np.ndarray
+    alpha: float
+    beta: float
+    kappa: float
 
 
 def ukf_weights(n: int, alpha: float, beta: float, kappa: float) -> Weights:
@@ -45,18 +61,25 @@ def ukf_weights(n: int, alpha: float, beta: float, kappa: float) -> Weights:
     wc[0] = wm[0] + 1.0 - alpha**2 + beta
     if not np.isclose(wm.sum(), 1.0, rtol=0, atol=1e-9):  # eq. 3.21
         raise ValueError(f"UKF mean weights sum to {wm.sum()!r}, not 1")
-    return Weights(lam, wm, wc)
+    return Weights(lam, wm, wc, alpha, beta, kappa)
 
 
 class SigmaPoints:
-    """Draws sigma-point errors from P (with a documented repair when P is not positive definite)."""
+    """Draws sigma-point errors from P (with a documented repair when P is not positive definite).
 
-    def __init__(self, weights: Weights) -> None:
-        self.w = weights
+    ``att`` is the attitude block of the error state: draws whose attitude errors would exceed
+    :data:`ATT_REACH_MAX` are narrowed (module docstring). ``w`` are the weights of the last draw.
+    """
+
+    def __init__(self, weights: Weights, att: slice | None = None) -> None:
+        self.base = self.w = weights
+        self.att = att
         self.repairs = 0
+        self.narrowed = 0
 
     def draw(self, P: np.ndarray) -> np.ndarray:
         n = P.shape[0]
+        self.w = self.base
         A = (n + self.w.lam) * 0.5 * (P + P.T)
         try:
             L = np.linalg.cholesky(A)
@@ -65,6 +88,13 @@ class SigmaPoints:
             vals, vecs = np.linalg.eigh(A)
             vals = np.maximum(vals, 1e-12 * max(vals.max(), 1e-30))
             L = vecs * np.sqrt(vals)
+        if self.att is not None:
+            reach = float(np.sqrt((L[self.att] ** 2).sum(axis=0)).max())  # largest |ψ_i| of the points
+            if reach > ATT_REACH_MAX:  # scaled UT with α' = s·α: √(n + λ') = s·√(n + λ) (eqs 3.24–3.26)
+                s = ATT_REACH_MAX / reach
+                self.w = ukf_weights(n, s * self.base.alpha, self.base.beta, self.base.kappa)
+                L = s * L
+                self.narrowed += 1
         return np.vstack([np.zeros(n), L.T, -L.T])  # eq. 3.24
 
     def mean_cov(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
