@@ -15,6 +15,12 @@ imu:
 gnss:
   source: bestpos            # bestpos | spp | text
   lever_arm_m: [0.0, 0.4, 1.3]   # antenna in the body frame: x right, y forward, z up
+  # The sample receiver's error model (sample_logs/scenario.yaml): code 0.5 m + multipath 0.5 m
+  # (Gauss-Markov, tau 1 s) at zenith, Doppler 0.03 m/s. BESTVEL carries no sigma: take the
+  # BESTPOS sigma (same satellites, same DOP) times 0.03 / hypot(0.5, 0.5).
+  vel_sigma_per_pos_sigma: 0.0424
+  pos_error_tau_s: 1.0       # multipath correlation time
+  pos_error_correlated_fraction: 0.5   # multipath share of the code error variance
 alignment:
   mode: static               # level on the first 60 s, heading from GNSS velocity
 output:

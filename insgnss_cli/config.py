@@ -61,6 +61,10 @@ class FilterCfg(_Strict):
     gate_probability: float | None = Field(0.9999, gt=0, lt=1)
     gate_max_rejections: int = Field(5, ge=0)
     max_position_sigma_m: float = Field(1.0e4, gt=0)
+    # 15/17 states: carry the IMU model's scale-factor errors in P as Schmidt-Kalman consider
+    # states (never estimated, estimation/states.py) so that P knows about them; false = the
+    # plain 15/17-state filter of the thesis, which is overconfident after turns
+    consider_scale_factors: bool = True
 
     @model_validator(mode="after")
     def _states_match_coupling(self) -> FilterCfg:
@@ -110,6 +114,19 @@ class GnssCfg(_Strict):
     pos_sigma_floor_m: float = Field(0.05, gt=0)
     vel_sigma_floor_m_s: float = Field(0.02, gt=0)
     vel_sigma_default_m_s: float = Field(0.1, gt=0)  # when the source gives no velocity σ
+    # When the velocity source gives no σ (NovAtel BESTVEL): σ_v per ENU axis = this ratio × the
+    # position σ of the same epoch. A receiver's Doppler velocity and code position come from the
+    # same satellites with the same elevation weighting, so their covariances share the DOP and
+    # differ by the ratio of the range-rate to the pseudorange noise (σ_rr / σ_ρ at zenith, e.g.
+    # from the receiver's data sheet). None: vel_sigma_default_m_s on every axis.
+    vel_sigma_per_pos_sigma: float | None = Field(None, gt=0)
+    # Time-correlated position errors (multipath): a loosely coupled filter takes the epochs as
+    # independent, so over many epochs it averages away more error than there is. With the share
+    # f of the position error variance that is first-order Gauss-Markov with correlation time τ,
+    # the variance of a long average is Σ_k ρ_k = 1 + 2fρ/(1 − ρ) times the white-noise value
+    # (ρ = exp(−Δt/τ), Δt the epoch interval); R_pos is scaled by that factor. None: white.
+    pos_error_tau_s: float | None = Field(None, gt=0)
+    pos_error_correlated_fraction: float = Field(1.0, gt=0, le=1)
     use_velocity: bool = True
     # tightly coupled (thesis §2.1.4.7, §4.3.2.2)
     elevation_mask_deg: float = Field(10.0, ge=0, lt=90)

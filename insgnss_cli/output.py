@@ -60,6 +60,8 @@ def write_outputs(cfg: Config, config_text: str, trial: Trial, solution: dict, l
     filter_info = {"kind": cfg.filter.kind, "coupling": cfg.filter.coupling, "states": cfg.filter.states}
     if cfg.filter.kind == "ukf":
         filter_info["ukf"] = cfg.filter.ukf.model_dump()
+    if layout.consider:  # Schmidt-Kalman consider blocks carried in P (estimation/states.py)
+        filter_info["consider_states"] = sorted(layout.consider)
     extra = {"alignment": alignment, "gnss": gnss_info, "imu": imu_info, "update_counts": loop.gating,
              "updates": loop.updates, "trial": str(trial.path),
              "reference_available": errors is not None}

@@ -114,43 +114,61 @@ def gnss_measurements(trial: Trial, cfg: Config, t0: float, span_s: float,
         ok = pos["sol_status"] == 0
         t, lat, lon, h, sig = pos["t"][ok], pos["lat"][ok], pos["lon"][ok], pos["h"][ok], pos["sigma_enu"][ok]
         nsats = np.maximum(pos["nsats"][ok], 0)
-        v_enu, sig_v = _matching_velocity(trial, t, g.vel_sigma_default_m_s)
+        v_enu, sig_v, given = _matching_velocity(trial, t, g.vel_sigma_default_m_s)
+        if g.vel_sigma_per_pos_sigma is not None:  # no σ from the source: the position's DOP
+            sig_v = np.where(given, sig_v, g.vel_sigma_per_pos_sigma * sig)
     windows = [(t0 + a, t0 + b) for a, b in outage_windows(g, span_s)]
     keep = np.ones(len(t), dtype=bool)
     for a, b in windows:
         keep &= ~((t >= a) & (t < b))
     r_e = geodetic_to_ecef(lat, lon, h)
+    inflation = position_error_inflation(g, t)
     meas = []
     for i in np.flatnonzero(keep):
-        R_pos = enu_cov_to_ecef(lat[i], lon[i], np.maximum(sig[i], g.pos_sigma_floor_m))
+        R_pos = inflation * enu_cov_to_ecef(lat[i], lon[i], np.maximum(sig[i], g.pos_sigma_floor_m))
         has_v = g.use_velocity and np.all(np.isfinite(v_enu[i]))
         v_e = C_e_l(lat[i], lon[i]).T @ v_enu[i] if has_v else None
         R_vel = enu_cov_to_ecef(lat[i], lon[i], np.maximum(sig_v[i], g.vel_sigma_floor_m_s)) if has_v else None
         meas.append(LcMeasurement(float(t[i]), r_e[i], v_e, R_pos, R_vel, int(nsats[i])))
     info = {"source": source, "epochs": int(len(t)), "used": len(meas), "removed_by_outages": int((~keep).sum()),
-            "outage_windows_s": [[a - t0, b - t0] for a, b in windows]}
+            "outage_windows_s": [[a - t0, b - t0] for a, b in windows], "pos_variance_inflation": inflation}
     if not meas:
         raise InputError(f"no usable GNSS solutions from source {source!r}", "gnss.source")
     return meas, info
 
 
-def _matching_velocity(trial: Trial, t: np.ndarray, default_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+def position_error_inflation(g, t: np.ndarray) -> float:
+    """Factor on R_pos for time-correlated position errors (``gnss.pos_error_tau_s``): the share f
+    of the error variance that is Gauss-Markov with correlation ρ = exp(−Δt/τ) between epochs
+    makes the variance of an average over many epochs Σ_k ρ_k = 1 + 2fρ/(1 − ρ) times larger
+    than for independent epochs (Δt: the median epoch interval)."""
+    if g.pos_error_tau_s is None or len(t) < 2:
+        return 1.0
+    rho = math.exp(-float(np.median(np.diff(t))) / g.pos_error_tau_s)
+    return 1.0 + 2.0 * g.pos_error_correlated_fraction * rho / (1.0 - rho)
+
+
+def _matching_velocity(trial: Trial, t: np.ndarray,
+                       default_sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Velocity (N, 3) matched to the position times, its σ, and where that σ came from the source."""
     v_enu, sig = np.full((len(t), 3), np.nan), np.full((len(t), 3), default_sigma)
+    given = np.zeros((len(t), 3), dtype=bool)
     if "gnss/vel" not in trial:
-        return v_enu, sig
+        return v_enu, sig, given
     vel = trial["gnss/vel"]
     good = vel["sol_status"] == 0
     tv = vel["t"][good]
     if not len(tv):
-        return v_enu, sig
+        return v_enu, sig, given
     k = np.clip(np.searchsorted(tv, t), 0, len(tv) - 1)
     k = np.where((k > 0) & (np.abs(tv[np.maximum(k - 1, 0)] - t) < np.abs(tv[k] - t)), k - 1, k)
     hit = np.abs(tv[k] - t) < 0.06
     v_enu[hit] = vel["v_enu"][good][k[hit]]
     if "sigma_v_enu" in vel.columns:
-        sig[hit] = np.where(np.isfinite(vel["sigma_v_enu"][good][k[hit]]), vel["sigma_v_enu"][good][k[hit]],
-                            default_sigma)
-    return v_enu, sig
+        src = vel["sigma_v_enu"][good][k[hit]]
+        given[hit] = np.isfinite(src)
+        sig[hit] = np.where(given[hit], src, default_sigma)
+    return v_enu, sig, given
 
 
 def reference_for(cfg: Config, trial: Trial) -> dict | None:
@@ -175,8 +193,10 @@ def run(cfg: Config, config_text: str = "", progress=None) -> Results:
     trial = load_trial(cfg)
     t, dth, dv, imu_info = imu_in_body(trial, cfg)
     t0, span = float(t[0]), float(t[-1] - t[0])
-    layout = state_layout(cfg.filter.states, cfg.filter.coupling)
     errors = imu_errors_si(cfg.imu, cfg.gnss)
+    # 15/17 states: the scale factors of the IMU model enter P as consider states (states.py)
+    consider = cfg.filter.consider_scale_factors and (errors.noise.sa_sigma > 0 or errors.noise.sg_sigma > 0)
+    layout = state_layout(cfg.filter.states, cfg.filter.coupling, consider_scale_factors=consider)
     lever = np.asarray(cfg.gnss.lever_arm_m, dtype=float)
     tc = cfg.filter.coupling == "tc"
     # TC aligns on single-point fixes of the same observations; LC on its configured source
@@ -279,38 +299,52 @@ def _nhc_closure(layout, sigma: float, min_speed: float):
     return lambda nav, omega_b, clock: nhc_model(nav, layout, sigma, min_speed)
 
 
-def _enu_sigmas(blk: np.ndarray, lat: np.ndarray, lon: np.ndarray, heading: np.ndarray):
-    """1σ of position and velocity in ENU and of roll/pitch/heading from the P blocks (ECEF)."""
+def _sigma_corr(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """1σ (N, 3) and correlation coefficients (ρ01, ρ02, ρ12) (N, 3) of covariances (N, 3, 3)."""
+    sig = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = np.stack([P[:, i, j] / (sig[:, i] * sig[:, j]) for i, j in ((0, 1), (0, 2), (1, 2))], axis=1)
+    return sig, np.nan_to_num(corr)
+
+
+def _enu_sigmas(blk: np.ndarray, lat: np.ndarray, lon: np.ndarray, heading: np.ndarray, pitch: np.ndarray):
+    """1σ and correlations of position and velocity in ENU and of roll/pitch/heading from the P
+    blocks (ECEF): ``((σ_pos, ρ_pos), (σ_vel, ρ_vel), (σ_rph, ρ_rph))``."""
     C = C_e_l(lat, lon)
     P_pos = C @ blk[:, 0] @ np.swapaxes(C, 1, 2)  # ENU covariances C P Cᵀ
     P_vel = C @ blk[:, 1] @ np.swapaxes(C, 1, 2)
-    # ψ in the heading-aligned level frame (x right, y forward, z up): roll error ≈ ψ_y,
-    # pitch error ≈ ψ_x, heading error ≈ −ψ_z (small roll/pitch)
+    # ψ in the heading-aligned level frame h (x right, y forward, z up), ψ_h = R_l_h C ψ_e. With
+    # C_b_l = R_z(−heading) R_x(pitch) R_y(roll) and Ĉ = (I + [ψ×]) C, the Euler errors are
+    # d_roll = ψ_y / cos(pitch), d_pitch = ψ_x, d_heading = −ψ_z + tan(pitch) ψ_y (any roll).
     ch, sh = np.cos(heading), np.sin(heading)
     R_l_h = np.zeros((len(ch), 3, 3))
     R_l_h[:, 0, 0], R_l_h[:, 0, 1], R_l_h[:, 1, 0], R_l_h[:, 1, 1], R_l_h[:, 2, 2] = ch, -sh, sh, ch, 1.0
-    J = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]) @ R_l_h @ C
+    E = np.zeros((len(ch), 3, 3))
+    E[:, 0, 1], E[:, 1, 0], E[:, 2, 1], E[:, 2, 2] = 1.0 / np.cos(pitch), 1.0, np.tan(pitch), -1.0
+    J = E @ R_l_h @ C
     P_rph = J @ blk[:, 2] @ np.swapaxes(J, 1, 2)
-    return tuple(np.sqrt(np.diagonal(m, axis1=1, axis2=2)) for m in (P_pos, P_vel, P_rph))
+    return tuple(_sigma_corr(m) for m in (P_pos, P_vel, P_rph))
 
 
 def solution_columns(loop: LoopOutput, layout, windows: list, t0: float) -> dict[str, np.ndarray]:
     """Filter output rows → the /solution columns (geodetic, ENU, Euler, σ's, sensor errors)."""
     r, v, q = loop.nav[:, 0:3], loop.nav[:, 3:6], loop.nav[:, 6:10]
     no = nav_outputs(r, v, q)
-    s_pos, s_vel, s_rph = (np.empty((len(loop.t), 3)) for _ in range(3))
+    s_pos, s_vel, s_rph, c_pos, c_vel, c_rph = (np.empty((len(loop.t), 3)) for _ in range(6))
     for sl in (slice(i, i + 20000) for i in range(0, len(loop.t), 20000)):  # bounded temporaries
-        s_pos[sl], s_vel[sl], s_rph[sl] = _enu_sigmas(loop.pblk[sl], no.lat[sl], no.lon[sl], no.heading[sl])
+        (s_pos[sl], c_pos[sl]), (s_vel[sl], c_vel[sl]), (s_rph[sl], c_rph[sl]) = _enu_sigmas(
+            loop.pblk[sl].astype(float), no.lat[sl], no.lon[sl], no.heading[sl], no.pitch[sl])
     sens = loop.sens
     cols = {
         "t": loop.t, "lat": no.lat, "lon": no.lon, "h": no.h, "v_enu": no.v_enu, "roll": no.roll,
         "pitch": no.pitch, "heading": no.heading, "sigma_pos_enu": s_pos, "sigma_v_enu": s_vel, "sigma_rph": s_rph,
+        "corr_pos_enu": c_pos, "corr_v_enu": c_vel, "corr_rph": c_rph,
         "gyro_bias": sens[:, 3:6] + sens[:, 9:12], "accel_bias": sens[:, 0:3] + sens[:, 6:9],
         "n_sats": loop.n_sats,
         "gnss_available": ~np.any([(loop.t >= t0 + a) & (loop.t < t0 + b) for a, b in windows], axis=0)
         if windows else np.ones(len(loop.t), dtype=bool),
     }  # fmt: skip
-    if "sa" in layout:
+    if layout.estimated("sa"):
         cols["accel_scale"], cols["gyro_scale"] = sens[:, 12:15], sens[:, 15:18]
     if "clk" in layout and len(loop.clock):  # clock after each update, held in between
         k = np.clip(np.searchsorted(loop.clock[:, 0], loop.t, side="right") - 1, 0, len(loop.clock) - 1)

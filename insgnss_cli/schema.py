@@ -162,6 +162,10 @@ GROUPS: dict[str, dict[str, Column]] = {
         "sigma_pos_enu": Column("f8", "m", 3, "enu"),
         "sigma_v_enu": Column("f8", "m/s", 3, "enu"),
         "sigma_rph": Column("f8", "rad", 3),
+        # correlation coefficients (ρ01, ρ02, ρ12) of the same 3×3 covariance blocks
+        "corr_pos_enu": Column("f8", "1", 3, "enu", required=False),
+        "corr_v_enu": Column("f8", "1", 3, "enu", required=False),
+        "corr_rph": Column("f8", "1", 3, required=False),
         "gyro_bias": Column("f8", "rad/s", 3, "imu"),
         "accel_bias": Column("f8", "m/s^2", 3, "imu"),
         "gyro_scale": Column("f8", "1 (fraction)", 3, "imu", required=False),

@@ -194,27 +194,30 @@ def test_sample_drive_27_states_beat_15_when_scale_factors_are_wrong(sample_runs
     assert r27["rms"]["position_horizontal_m"] < 1.0 and r27["rms"]["attitude_deg"][2] < 0.3
 
 
-CONSISTENT = [(27, "position"), (27, "velocity"), (15, "position")]
-NOT_YET = [(27, "attitude"), (15, "velocity"), (15, "attitude")]  # measured 0.897, 0.895, 0.564
-
-
-@pytest.mark.parametrize("states, block", CONSISTENT)
+@pytest.mark.parametrize("states", [15, 27])
+@pytest.mark.parametrize("block", ["position", "velocity", "attitude"])
 def test_sample_drive_filters_are_consistent(sample_runs, states, block):
-    """NEES within the two-sided 95 % χ²(3) interval over ≥ 90 % of epochs after convergence."""
+    """NEES within the two-sided 95 % χ²(3) interval over ≥ 90 % of epochs after convergence
+    (15 states: the scale factors are consider states, see estimation/states.py)."""
     nees = sample_runs[states]["nees"][block]
     assert nees["fraction_within"] >= 0.9, nees
 
 
-@pytest.mark.xfail(strict=True, reason="below the 90 % criterion (see the issue note): 27-state attitude 0.897, "
-                   "15-state velocity 0.895, 15-state attitude 0.564 (no scale-factor states)")
-@pytest.mark.parametrize("states, block", NOT_YET)
-def test_sample_drive_consistency_not_yet_met(sample_runs, states, block):
-    assert sample_runs[states]["nees"][block]["fraction_within"] >= 0.9
+def test_plain_15_state_filter_is_overconfident_in_attitude(tmp_path):
+    """Without the consider states the 15-state filter ignores the scale factors the simulated IMU
+    has: its attitude NEES leaves the interval (too high) far more often than 10 % of the epochs."""
+    cfg, _ = load_config(ROOT / "configs" / "demo.yaml", ["filter.consider_scale_factors=false", SAMPLE_OUTAGES,
+                                                          f"output.dir={tmp_path}", "output.plots=false",
+                                                          "output.skip_s=30"])
+    nees = run(cfg).report["nees"]["attitude"]
+    assert nees["fraction_within"] < 0.8, nees
 
 
 def test_report_json_has_the_contract_fields(sample_runs):
     r = sample_runs[15]
-    assert r["filter"] == {"kind": "ekf", "coupling": "lc", "states": 15}
+    contract = {k: r["filter"][k] for k in ("kind", "coupling", "states")}
+    assert contract == {"kind": "ekf", "coupling": "lc", "states": 15}
+    assert r["filter"]["consider_states"] == ["sa", "sg"]  # beyond the contract's "at least"
     assert len(r["rms"]["position_enu_m"]) == 3 and len(r["rms"]["attitude_deg"]) == 3
     assert len(r["max"]["position_enu_m"]) == 3
     assert [o["start_s"] for o in r["outages"]] == [255.0, 300.0, 333.0]

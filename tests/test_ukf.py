@@ -14,7 +14,7 @@ from insgnss_cli.estimation import kernels
 from insgnss_cli.estimation.states import layout
 from insgnss_cli.estimation.ukf import SigmaPoints, candidate_errors, candidates, ukf_weights
 from insgnss_cli.evaluate.metrics import errors_vs_reference
-from insgnss_cli.nav.earth import geodetic_to_ecef
+from insgnss_cli.nav.earth import OMEGA_IE_E, geodetic_to_ecef, gravity_ecef
 from insgnss_cli.nav.frames import euler_to_q_b_e, quat_to_dcm
 from insgnss_cli.pipeline import run
 from insgnss_cli.store import Trial
@@ -33,10 +33,10 @@ def test_invalid_scaling_is_refused():
         ukf_weights(15, 0.5, 2.0, -15.0)
 
 
-@pytest.mark.parametrize("states, coupling", [(15, "lc"), (29, "tc")])
-def test_sigma_points_round_trip_through_the_full_state(states, coupling):
+@pytest.mark.parametrize("states, coupling, consider", [(15, "lc", False), (15, "lc", True), (29, "tc", False)])
+def test_sigma_points_round_trip_through_the_full_state(states, coupling, consider):
     """Errors recovered from the candidates equal the sigma-point errors they were built from."""
-    L = layout(states, coupling)
+    L = layout(states, coupling, consider_scale_factors=consider)
     lat, lon = np.radians(45.0), np.radians(7.6)
     q = euler_to_q_b_e(0.02, -0.03, 1.0, lat, lon)
     nav = np.concatenate((geodetic_to_ecef(lat, lon, 200.0), quat_to_dcm(q) @ [0.0, 10.0, 0.0], q))
@@ -48,6 +48,30 @@ def test_sigma_points_round_trip_through_the_full_state(states, coupling):
     clock = np.array([1.0e5, 20.0])
     navs, senss, clocks = candidates(nav, sens, clock, X, L)
     np.testing.assert_allclose(candidate_errors(navs, senss, clocks, L), X, atol=1e-9)
+
+
+def test_consider_accel_scale_sigma_points_leave_gravity_to_the_bias():
+    """15 states with consider scale factors: a sigma point that differs only in the accelerometer
+    scale error moves like the nominal while the IMU is at rest (f = −g_b), as the EKF's consider
+    coupling diag(f + g_b) says; a manoeuvre makes it differ."""
+    L = layout(15, "lc", consider_scale_factors=True)
+    lat, lon = np.radians(45.0), np.radians(7.6)
+    q = euler_to_q_b_e(0.0, 0.0, 1.0, lat, lon)
+    nav = np.concatenate((geodetic_to_ecef(lat, lon, 200.0), np.zeros(3), q))
+    C_b_e = quat_to_dcm(q)
+    dt, t = 0.01, np.arange(0.0, 10.0 + 1e-9, 0.01)
+    dtheta = np.tile(C_b_e.T @ OMEGA_IE_E * dt, (len(t), 1))  # at rest: the gyros see the Earth rate
+    X = np.zeros((2, L.n))
+    X[1, L["sa"]] = [0.0, 0.0, 0.01]  # 1 % scale error on the axis that carries gravity
+    speed = {}
+    for name, accel_b in (("rest", np.zeros(3)), ("manoeuvre", np.array([0.0, 0.0, 2.0]))):
+        f_b = -C_b_e.T @ gravity_ecef(nav[0:3]) + accel_b  # at rest f = −g (gravity incl. centrifugal)
+        dvel = np.tile(f_b * dt, (len(t), 1))
+        navs, senss, _ = candidates(nav, np.zeros(18), np.zeros(2), X, L)
+        kernels.propagate_points(t, dtheta, dvel, 0.0, 10.0, 1, navs, np.zeros((2, 6)), senss)
+        speed[name] = np.linalg.norm(navs[1, 3:6] - navs[0, 3:6])
+    assert speed["rest"] < 1e-3, speed  # without the bias shift: 1 % of g over 10 s ≈ 1 m/s
+    assert speed["manoeuvre"] == pytest.approx(0.2, rel=0.05), speed  # 1 % of 2 m/s² over 10 s
 
 
 def test_threaded_sigma_point_propagation_equals_the_serial_one():
@@ -135,15 +159,10 @@ def test_ukf_and_ekf_agree_within_their_one_sigma(ekf_ukf):
     assert within.mean() > 0.95, within.mean()
 
 
-@pytest.mark.parametrize("block", ["position", "velocity"])
+@pytest.mark.parametrize("block", ["position", "velocity", "attitude"])
 def test_ukf_is_consistent_on_the_sample(ekf_ukf, block):
     nees = ekf_ukf["ukf"].report["nees"][block]
     assert nees["fraction_within"] >= 0.9, nees
-
-
-@pytest.mark.xfail(strict=True, reason="measured 0.896 (EKF 27: 0.897): just below the 90 % criterion")
-def test_ukf_attitude_consistency_not_yet_met(ekf_ukf):
-    assert ekf_ukf["ukf"].report["nees"]["attitude"]["fraction_within"] >= 0.9
 
 
 def _heading_convergence(heading_error: float, kind: str, tmp_path) -> float:

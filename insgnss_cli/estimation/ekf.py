@@ -58,10 +58,14 @@ class Innovation:
                           None if self.H is None else self.H[rows], None if self.Pxz is None else self.Pxz[:, rows])
 
 
-def apply_update(P: np.ndarray, inn: Innovation, gate: float | None) -> UpdateResult:
+def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,
+                 consider: np.ndarray | None = None) -> UpdateResult:
     """Kalman update (eqs 3.10–3.12; UKF eqs 3.37–3.40): gate on zᵀS⁻¹z, then P in place.
 
     EKF: K = P Hᵀ S⁻¹ and P in Joseph form. UKF: K = −Pxz S⁻¹ and P − K S Kᵀ.
+    ``consider`` (bool mask, n) marks consider states (Schmidt–Kalman): their gain rows are set to
+    zero, and P is updated with the form that holds for any gain — Joseph (EKF), or with
+    H P = −Pxzᵀ, P + K Pxzᵀ + Pxz Kᵀ + K S Kᵀ (UKF).
     """
     S = inn.S
     try:
@@ -74,11 +78,18 @@ def apply_update(P: np.ndarray, inn: Innovation, gate: float | None) -> UpdateRe
         return UpdateResult(np.zeros(P.shape[0]), False, nis, S)
     if inn.H is not None:
         K = np.linalg.solve(L.T, np.linalg.solve(L, inn.H @ P)).T  # K = P Hᵀ S⁻¹
+        if consider is not None:
+            K[consider] = 0.0
         A = np.eye(P.shape[0]) - K @ inn.H
-        P[:, :] = A @ P @ A.T + K @ inn.R @ K.T  # Joseph form
+        P[:, :] = A @ P @ A.T + K @ inn.R @ K.T  # Joseph form (valid for any K)
     else:
         K = -np.linalg.solve(L.T, np.linalg.solve(L, inn.Pxz.T)).T  # K = −Pxz S⁻¹
-        P[:, :] = P - K @ S @ K.T
+        if consider is None:
+            P[:, :] = P - K @ S @ K.T
+        else:
+            K[consider] = 0.0
+            KP = K @ inn.Pxz.T
+            P[:, :] = P + KP + KP.T + K @ S @ K.T
     P[:, :] = 0.5 * (P + P.T)
     return UpdateResult(K @ inn.z, True, nis, S)
 

@@ -4,7 +4,8 @@ Modes (``alignment.mode``):
 
 * ``static`` — level on the first ``static_span_s`` of IMU data (eqs 2.47–2.48; refuses when the
   IMU moves), estimate the gyro bias from the same span (mean rate minus the vertical Earth
-  rate; the unknown heading leaves ±ω_ie·cos(lat) per horizontal axis), then take the heading
+  rate; the unknown heading leaves the horizontal Earth rate ω_ie·cos(lat) in the horizontal
+  axes, see :func:`static_gyro_bias_cov`), then take the heading
   from the first GNSS velocity with speed ≥ ``min_speed_m_s`` (eq. 2.53) unless
   ``heading_deg`` is given;
 * ``kinematic`` — no static span: roll = pitch = 0 (σ ≥ 5°), heading from GNSS velocity;
@@ -62,13 +63,14 @@ def initialize(t_imu: np.ndarray, dtheta_b: np.ndarray, dvel_b: np.ndarray, meas
     """Alignment and P0 for the filter (see module docstring)."""
     info: dict = {"mode": cfg.mode}
     roll = pitch = None
-    bg_static = None
+    bg_static = static_f_b = None
     t_min = t_imu[0]
     if cfg.mode == "static":
         lev = level(t_imu, dtheta_b, dvel_b, span_s=cfg.static_span_s)
         roll, pitch = lev.roll, lev.pitch
         t_min = lev.t_end
         bg_static = _static_gyro_bias(t_imu, dtheta_b, lev, meas)
+        static_f_b = lev.f_b
         info.update({"static_span_s": cfg.static_span_s, "roll_deg": math.degrees(roll),
                      "pitch_deg": math.degrees(pitch), "gyro_bias_deg_h": list(np.degrees(bg_static) * 3600)})
     usable = [m for m in meas if m.t >= t_min and m.t > t_imu[0]]
@@ -93,7 +95,8 @@ def initialize(t_imu: np.ndarray, dtheta_b: np.ndarray, dvel_b: np.ndarray, meas
         roll = pitch = 0.0
     heading = heading + cfg.heading_error_deg * DEG
     info.update({"start_t": start.t, "heading_deg": math.degrees(heading) % 360.0})
-    return _state_at(t_imu, start, roll, pitch, heading, heading_sigma, bg_static, cfg, errors, layout, lever_b, info)
+    return _state_at(t_imu, start, roll, pitch, heading, heading_sigma, bg_static, static_f_b, cfg, errors, layout,
+                     lever_b, info)
 
 
 def _static_gyro_bias(t: np.ndarray, dtheta_b: np.ndarray, lev, meas: list[LcMeasurement]) -> np.ndarray:
@@ -104,6 +107,27 @@ def _static_gyro_bias(t: np.ndarray, dtheta_b: np.ndarray, lev, meas: list[LcMea
     up_b = np.array([-math.cos(lev.pitch) * math.sin(lev.roll), math.sin(lev.pitch),
                      math.cos(lev.pitch) * math.cos(lev.roll)])  # fmt: skip
     return w - OMEGA_IE * math.sin(lat) * up_b
+
+
+def static_gyro_bias_cov(f_b: np.ndarray, lat: float, span_s: float, arw: float, bg_sigma: float,
+                         bg_tau_s: float) -> np.ndarray:
+    """1σ covariance (3×3, body) of the error of :func:`_static_gyro_bias`, the mean rate over a
+    static span of ``span_s`` minus the vertical Earth rate:
+
+    * white noise: ARW²/T per axis (the mean of T seconds of rate noise);
+    * in-run bias drift: the Gauss–Markov bias (σ, τ) moves during the span, its span mean differs
+      from its value at the end by var ≈ (2σ²/τ)·T/3 (random-walk approximation, T ≪ τ);
+    * the horizontal Earth rate ω_ie·cos(lat), left in because the heading is unknown while
+      static: it lies in the level plane (⊥ the mean specific force), at an unknown azimuth —
+      variance (ω_ie·cos lat)²/2 per level axis, none along the vertical.
+
+    The estimate is of the whole bias (turn-on + in-run) at the end of the span, so with 27/29
+    states the turn-on state carries −(in-run) (:func:`_state_at`).
+    """
+    u = np.asarray(f_b, dtype=float) / np.linalg.norm(f_b)
+    white = arw**2 / span_s + 2.0 * bg_sigma**2 * span_s / (3.0 * bg_tau_s)
+    horizontal = 0.5 * (OMEGA_IE * math.cos(lat)) ** 2
+    return white * np.eye(3) + horizontal * (np.eye(3) - np.outer(u, u))
 
 
 def _from_reference(reference: dict | None, usable: list[LcMeasurement]):
@@ -117,8 +141,8 @@ def _from_reference(reference: dict | None, usable: list[LcMeasurement]):
     raise InputError("no reference attitude at a GNSS epoch", "alignment")
 
 
-def _state_at(t_imu, meas: LcMeasurement, roll, pitch, heading, heading_sigma, bg_static, cfg: AlignmentCfg,
-              errors: ImuErrorsSI, layout: StateLayout, lever_b, info) -> Initial:
+def _state_at(t_imu, meas: LcMeasurement, roll, pitch, heading, heading_sigma, bg_static, static_f_b,
+              cfg: AlignmentCfg, errors: ImuErrorsSI, layout: StateLayout, lever_b, info) -> Initial:
     k = int(np.searchsorted(t_imu, meas.t))
     if k >= len(t_imu) - 1:
         raise InputError("the IMU data end before the first usable GNSS epoch", "alignment")
@@ -139,8 +163,6 @@ def _state_at(t_imu, meas: LcMeasurement, roll, pitch, heading, heading_sigma, b
     P[layout["att"], layout["att"]] = C_l_e @ np.diag([rp**2, rp**2, hs**2]) @ C_l_e.T
     n = errors.noise
     turn_on_g, turn_on_a = errors.bg_turn_on_sigma, errors.ba_turn_on_sigma
-    if bg_static is not None:  # the static span measured the constant part of the gyro bias
-        turn_on_g = math.hypot(OMEGA_IE, 3.0 * n.arw / math.sqrt(cfg.static_span_s))
     if bg_static is not None:  # into bg_ton (27/29 states) or the single gyro bias (15/17)
         i = 9 if "bg_ton" in layout else 3
         sens[i : i + 3] = bg_static
@@ -154,6 +176,17 @@ def _state_at(t_imu, meas: LcMeasurement, roll, pitch, heading, heading_sigma, b
     else:  # 15 states: one bias per triad holds the turn-on and the in-run parts
         P[layout["ba"], layout["ba"]] = np.eye(3) * (n.ba_sigma**2 + turn_on_a**2)
         P[layout["bg"], layout["bg"]] = np.eye(3) * (n.bg_sigma**2 + turn_on_g**2)
+        if "sa" in layout:  # scale factors as consider states (states.py)
+            P[layout["sa"], layout["sa"]] = np.eye(3) * n.sa_sigma**2
+            P[layout["sg"], layout["sg"]] = np.eye(3) * n.sg_sigma**2
+    if bg_static is not None:  # the static span measured the whole gyro bias at that time
+        S = static_gyro_bias_cov(static_f_b, lat, cfg.static_span_s, n.arw, n.bg_sigma, n.bg_tau_s)
+        if "bg_ton" in layout:  # bg_ton holds the estimate of ton + GM: δbg_ton = −δbg_gm − ε
+            gm = P[layout["bg"], layout["bg"]]
+            P[layout["bg_ton"], layout["bg_ton"]] = S + gm
+            P[layout["bg"], layout["bg_ton"]] = P[layout["bg_ton"], layout["bg"]] = -gm
+        else:
+            P[layout["bg"], layout["bg"]] = S
     if "clk" in layout:
         P[layout["clk"], layout["clk"]] = 1.0e6
         P[layout["clk_drift"], layout["clk_drift"]] = 1.0e4

@@ -73,6 +73,7 @@ def antenna_jacobians(ant: Antenna, omega_ib_b: np.ndarray, lever_b: np.ndarray,
     H_vel[:, layout["bg"]] = gyro
     if "bg_ton" in layout:
         H_vel[:, layout["bg_ton"]] = gyro
+    if "sg" in layout:
         H_vel[:, layout["sg"]] = gyro @ np.diag(omega_ib_b)
     return H_pos, H_vel
 

@@ -75,6 +75,7 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     out_pdiag, out_sens = np.zeros((n_out, layout.n), np.float32), np.zeros((n_out, 18))
     out_pblk = np.zeros((n_out, 3, 3, 3), np.float32)  # variances need no double precision
     off = layout.offsets()
+    consider = layout.consider_mask()  # Schmidt–Kalman consider states (never estimated)
     rec: dict[str, list] = {k: [] for k in ("t", "kind", "prn", "value", "sigma", "normalized", "accepted")}
     sat_t, sat_n = [], []
     tested = rejected = forced = streak = updates = rows_rejected = 0
@@ -114,6 +115,8 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
         navs[0] = nav
         clocks[:, 0] += clocks[:, 1] * (t_stop - t_from)
         mean, cov = sigma.mean_cov(candidate_errors(navs, senss, clocks, layout))
+        if consider is not None:
+            mean[consider] = 0.0  # consider states are not estimated: nothing to feed back
         P[:, :] = cov + Q
         feedback(nav, sens, mean, layout)
         clock[:] = clocks[0]
@@ -149,7 +152,7 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
             gate = None if s.gate_probability is None else gate_threshold(len(inn.z), s.gate_probability)
             if gate is not None and streak >= s.gate_max_rejections:
                 gate, forced = None, forced + 1  # after a long rejection streak, trust GNSS again
-        res = apply_update(P, inn, gate)
+        res = apply_update(P, inn, gate, consider)
         tested += 1
         _record(rec, ep.t, inn, res.accepted, nav)
         kinds = inn.kinds

@@ -13,6 +13,12 @@ N = GM/|r|³ (3 r̂r̂ᵀ − I) − Ω_ieΩ_ie is the gradient of gravity (grav
 The turn-on and scale-factor couplings into δv̇ and ψ̇ are written out here; the thesis' eq. 4.16
 prints those entries as zero, which would leave the states unobservable.
 
+15/17 states with scale-factor consider states (``states``): ba holds the whole accelerometer
+bias, and with f̂ ≈ −g_b + a_b the part diag(−g_b)·sa is a constant bias as long as the attitude
+holds — ba estimates it (the 15-state bias tracks b + s_z·g). The consider coupling is therefore
+diag(f̂ + g_b)·sa, the manoeuvre part only; coupling the full f̂ would make the filter attribute
+the vertical bias to an unestimated state and stop estimating it.
+
 Discretization over Δt: Φ = I + FΔt + (FΔt)²/2 (eq. 3.7, second-order Taylor) and
 Qd = (Φ Q_c Φᵀ + Q_c) Δt / 2 (trapezoidal form of eq. 3.9), with Q_c = G Q Gᵀ.
 """
@@ -38,7 +44,7 @@ from insgnss_cli.estimation.states import (
     I_VEL,
     StateLayout,
 )
-from insgnss_cli.nav.earth import GM, OMEGA_IE
+from insgnss_cli.nav.earth import GM, OMEGA_IE, gravity_ecef
 
 # Entries of the process-parameter vector used by the compiled code.
 (P_TAU_BA, P_TAU_BG, P_TAU_SA, P_TAU_SG, P_Q_VRW, P_Q_ARW, P_Q_BA, P_Q_BG, P_Q_SA, P_Q_SG, P_Q_CLK,
@@ -122,9 +128,13 @@ def error_dynamics(F: np.ndarray, Qc: np.ndarray, off: np.ndarray, r_e: np.ndarr
     if off[I_BA_TON] >= 0:
         _block_into(F, iv, off[I_BA_TON], C_b_e)
         _block_into(F, ia, off[I_BG_TON], C_b_e)
+    if off[I_SA] >= 0:  # estimated (27/29) or consider states (15/17)
+        f_s = f_b.copy()
+        if off[I_BA_TON] < 0:  # consider: diag(g_b)·sa is a constant bias that ba absorbs
+            f_s += C_b_e.T @ gravity_ecef(r_e)  # f − (−g_b): the manoeuvre part of f
         for i in range(3):
             for j in range(3):
-                F[iv + i, off[I_SA] + j] = C_b_e[i, j] * f_b[j]
+                F[iv + i, off[I_SA] + j] = C_b_e[i, j] * f_s[j]
                 F[ia + i, off[I_SG] + j] = C_b_e[i, j] * w_b[j]
     for i in range(3):
         F[off[I_BA] + i, off[I_BA] + i] = -1.0 / p[P_TAU_BA]

@@ -13,13 +13,23 @@ bg          3     gyro in-run bias left in the compensated output (Gauss–Marko
 ba_ton      3     accelerometer turn-on bias (random constant, eq. 4.14) [m/s²]      27/29 only
 bg_ton      3     gyro turn-on bias [rad/s]                                            27/29 only
 sa          3     accelerometer scale-factor error (Gauss–Markov, eq. 4.13) [1]       27/29 only
-sg          3     gyro scale-factor error [1]                                           27/29 only
+sg          3     gyro scale-factor error [1]                  27/29; 15/17 as consider states (below)
 clk         1     receiver clock bias c·dt [m]                                          TC only
 clk_drift   1     receiver clock drift c·ḋt [m/s]                                       TC only
 ==========  ====  =================================================================
 
 Sensor-error states are the residual errors of the compensated measurements: with the
 estimates b̂, ŝ fed back, f̂ = f + ba + ba_ton + diag(f̂)·sa + noise.
+
+Consider states (Schmidt–Kalman filter, S. F. Schmidt 1966): the 15/17-state variants do not
+estimate the scale factors, yet the IMU has them (σ from the preset; the sample's ADIS16488: 1 %
+gyro, 0.5 % accel). Leaving them out of P makes the filter overconfident after every turn (the
+heading error grows by s_z·Δψ: 0.77° per 90° turn at s_z = 0.86 %). With
+``consider_scale_factors`` the sa and sg blocks are appended as *consider* states: P propagates
+them (same model as the 27/29-state filter, except that diag(g_b)·sa — a constant bias while the
+attitude holds — is left to ba, see ``process.error_dynamics``), so P carries their effect and
+its correlations; their gain rows are zero, so they are never estimated or fed back (their
+estimates stay 0) and the solution is that of a 15/17-state filter whose gain knows about them.
 """
 
 from __future__ import annotations
@@ -42,6 +52,7 @@ class StateLayout:
 
     n: int
     blocks: dict[str, slice] = field(default_factory=dict)
+    consider: frozenset[str] = frozenset()  # blocks kept in P but never estimated (zero gain)
 
     def __getitem__(self, name: str) -> slice:
         return self.blocks[name]
@@ -57,6 +68,19 @@ class StateLayout:
         """Offsets of every known block in the order of :data:`BLOCK_NAMES` (−1 = absent)."""
         return np.array([self.offset(b) for b in BLOCK_NAMES], dtype=np.int64)
 
+    def estimated(self, name: str) -> bool:
+        """Whether a block is present and estimated (not a consider block)."""
+        return name in self.blocks and name not in self.consider
+
+    def consider_mask(self) -> np.ndarray | None:
+        """Boolean mask (n,) of the consider states, or None when there are none."""
+        if not self.consider:
+            return None
+        m = np.zeros(self.n, dtype=bool)
+        for name in self.consider:
+            m[self.blocks[name]] = True
+        return m
+
     def block_of(self, index: int) -> str:
         """Name of the block that holds state ``index`` (for error messages)."""
         for name, s in self.blocks.items():
@@ -70,14 +94,18 @@ BLOCK_NAMES = tuple(n for n, _ in (*_BASE, *_EXTENDED, *_CLOCK))
 (I_POS, I_VEL, I_ATT, I_BA, I_BG, I_BA_TON, I_BG_TON, I_SA, I_SG, I_CLK, I_CLK_DRIFT) = range(len(BLOCK_NAMES))
 
 
-def layout(states: int, coupling: str) -> StateLayout:
-    """The error-state layout of a filter variant: 15/27 states (LC) or 17/29 (TC)."""
+def layout(states: int, coupling: str, consider_scale_factors: bool = False) -> StateLayout:
+    """The error-state layout of a filter variant: 15/27 states (LC) or 17/29 (TC); with
+    ``consider_scale_factors`` the 15/17-state variants carry sa, sg as consider states."""
     if coupling not in ALLOWED or states not in ALLOWED[coupling]:
         allowed = ", ".join(f"{c}: {'/'.join(map(str, s))}" for c, s in ALLOWED.items())
         raise InputError(f"{states} states is not a {coupling!r} variant (allowed {allowed})", "filter.states")
-    parts = [*_BASE, *(_EXTENDED if states in (27, 29) else ()), *(_CLOCK if coupling == "tc" else ())]
+    full = states in (27, 29)
+    consider = not full and consider_scale_factors
+    parts = [*_BASE, *(_EXTENDED if full else ()), *(_EXTENDED[2:] if consider else ()),
+             *(_CLOCK if coupling == "tc" else ())]
     blocks, i = {}, 0
     for name, size in parts:
         blocks[name] = slice(i, i + size)
         i += size
-    return StateLayout(i, blocks)
+    return StateLayout(i, blocks, frozenset(("sa", "sg")) if consider else frozenset())

@@ -73,7 +73,8 @@ class ErrorSeries:
 
     ``pos_enu``/``vel_enu`` are in the ENU frame of the reference point [m, m/s]; ``att`` holds the
     roll, pitch and heading differences [rad] wrapped to [-pi, pi) (NaN where the reference has no
-    attitude). The ``sigma_*`` are the solution's 1-sigma values interpolated to ``t``.
+    attitude). The ``sigma_*`` are the solution's 1-sigma values interpolated to ``t``, the
+    ``corr_*`` (optional) its correlation coefficients (ρ01, ρ02, ρ12) of the same three blocks.
     ``t_start`` is the first solution epoch: the origin of ``skip_s``.
     """
 
@@ -85,6 +86,9 @@ class ErrorSeries:
     sigma_v_enu: np.ndarray
     sigma_rph: np.ndarray
     t_start: float
+    corr_pos_enu: np.ndarray | None = None
+    corr_v_enu: np.ndarray | None = None
+    corr_rph: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -97,7 +101,8 @@ class ErrorSeries:
 
     def select(self, mask: np.ndarray) -> ErrorSeries:
         """The epochs where ``mask`` is true."""
-        arrays = {f.name: getattr(self, f.name)[mask] for f in fields(self) if f.name != "t_start"}
+        arrays = {f.name: getattr(self, f.name)[mask] for f in fields(self)
+                  if f.name != "t_start" and getattr(self, f.name) is not None}
         return replace(self, **arrays)
 
     def after(self, skip_s: float) -> ErrorSeries:
@@ -133,6 +138,10 @@ def _sigma(columns: Columns, name: str, t_new: np.ndarray, t: np.ndarray) -> np.
     if name not in columns:
         return np.full((len(t_new), 3), np.nan)
     return interp_columns(t_new, t, columns[name])
+
+
+def _corr(columns: Columns, name: str, t_new: np.ndarray, t: np.ndarray) -> np.ndarray | None:
+    return interp_columns(t_new, t, columns[name]) if name in columns else None
 
 
 def errors_vs_reference(
@@ -182,6 +191,9 @@ def errors_vs_reference(
         sigma_v_enu=_sigma(solution, "sigma_v_enu", t, t_sol),
         sigma_rph=_sigma(solution, "sigma_rph", t, t_sol),
         t_start=float(t_sol[0]),
+        corr_pos_enu=_corr(solution, "corr_pos_enu", t, t_sol),
+        corr_v_enu=_corr(solution, "corr_v_enu", t, t_sol),
+        corr_rph=_corr(solution, "corr_rph", t, t_sol),
     )
 
 
@@ -276,10 +288,21 @@ def nees(err: np.ndarray, cov: np.ndarray) -> np.ndarray:
     return out
 
 
-def nees_from_sigma(err: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-    """NEES with a diagonal covariance, ``sum_i (e_i / sigma_i)^2``; sigma <= 0 counts as unknown (NaN)."""
+def nees_from_sigma(err: np.ndarray, sigma: np.ndarray, corr: np.ndarray | None = None) -> np.ndarray:
+    """NEES from 1-sigma values (N, 3) and, when given, the correlation coefficients (N, 3) in the
+    order (ρ01, ρ02, ρ12): ``e^T P^-1 e`` with ``P_ij = ρ_ij σ_i σ_j``. Without ``corr`` the covariance
+    is diagonal, ``sum_i (e_i / sigma_i)^2``. sigma <= 0 counts as unknown (NaN).
+
+    A diagonal NEES of correlated errors is not chi2(dof) distributed: pass ``corr`` when the
+    filter's covariance has off-diagonal terms (e.g. roll/heading after a turn).
+    """
     sigma = np.where(np.asarray(sigma, dtype=float) > 0, sigma, np.nan)
-    return nees(err, sigma[..., :, None] ** 2 * np.eye(sigma.shape[-1]))
+    cov = sigma[..., :, None] ** 2 * np.eye(sigma.shape[-1])
+    if corr is not None:
+        corr = np.asarray(corr, dtype=float)
+        for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+            cov[:, i, j] = cov[:, j, i] = corr[:, k] * sigma[:, i] * sigma[:, j]
+    return nees(err, cov)
 
 
 @dataclass(frozen=True)
@@ -316,13 +339,15 @@ def nees_consistency(values: np.ndarray, dof: int, confidence: float = 0.95) -> 
 
 
 def nees_summary(errors: ErrorSeries, confidence: float = 0.95) -> dict[str, NeesSummary]:
-    """NEES consistency of the position, velocity and attitude blocks from the diagonal sigmas."""
+    """NEES consistency of the position, velocity and attitude blocks from the solution's 3×3
+    covariance blocks (sigmas and, when the solution has them, correlations)."""
     blocks = {
-        "position": (errors.pos_enu, errors.sigma_pos_enu),
-        "velocity": (errors.vel_enu, errors.sigma_v_enu),
-        "attitude": (errors.att, errors.sigma_rph),
+        "position": (errors.pos_enu, errors.sigma_pos_enu, errors.corr_pos_enu),
+        "velocity": (errors.vel_enu, errors.sigma_v_enu, errors.corr_v_enu),
+        "attitude": (errors.att, errors.sigma_rph, errors.corr_rph),
     }
-    return {name: nees_consistency(nees_from_sigma(e, s), e.shape[1], confidence) for name, (e, s) in blocks.items()}
+    return {name: nees_consistency(nees_from_sigma(e, s, c), e.shape[1], confidence)
+            for name, (e, s, c) in blocks.items()}
 
 
 # ---------------------------------------------------------------------------------------------
