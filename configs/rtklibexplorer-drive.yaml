@@ -21,12 +21,20 @@ imu:
   # 90 deg yaw in this project's right-forward-up body frame; the misalignment (pitch -6.79 deg,
   # yaw ~5 deg) was measured from the drive itself: median body-frame velocity direction.
   mounting_rpy_deg: [-6.79, 0.0, 94.6]
-  # IMU time tags lag the GNSS time by ~0.2 s (logger latency): minimizes the innovations.
-  time_offset_s: -0.2
+  # IMU time tags lag the GNSS time by ~0.25 s (logger latency): the offset that best matches the
+  # IMU's forward/lateral specific force and yaw rate to those of the RTK positions (differenced).
+  time_offset_s: -0.25
 gnss:
   source: text
   lever_arm_m: [-0.05, 0.0, 0.0]   # antenna 5 cm left of the IMU (README offsets)
+  # RTKLIB's velocity lags its own position by 0.125 s (its kinematic filter): position differences
+  # match the reported velocity best 0.125 s later (RMS 0.03 m/s there, 0.10 m/s at the tag)
+  velocity_latency_s: 0.125
 alignment: {mode: static, static_span_s: 30.0, min_speed_m_s: 3.0}
 constraints:
-  nhc: {enabled: true, rate_hz: 5, sigma_m_s: 0.1, min_speed_m_s: 2.0}
+  # lateral body velocity of the RTK-aided solution: 0.03 m/s RMS; the vertical row is broken by
+  # suspension pitch (braking, bumps), hence its larger σ
+  nhc: {enabled: true, rate_hz: 5, sigma_m_s: 0.05, sigma_vertical_m_s: 0.2, min_speed_m_s: 2.0}
+  # stops (IMU-detected, also inside outages): 197-205 s, 261-264 s and the final 20 s
+  zupt: {enabled: true}
 output: {dir: ../out/rtklibexplorer-drive, rate_hz: 50, plots: true}

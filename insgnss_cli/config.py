@@ -128,6 +128,9 @@ class GnssCfg(_Strict):
     pos_error_tau_s: float | None = Field(None, gt=0)
     pos_error_correlated_fraction: float = Field(1.0, gt=0, le=1)
     use_velocity: bool = True
+    # The velocity refers to this long before its time tag: RTKLIB's kinematic filter reports a
+    # velocity that lags its position (drive_0708: 0.125 s, from position differences).
+    velocity_latency_s: float = Field(0.0, ge=0, le=1.0)
     # tightly coupled (thesis §2.1.4.7, §4.3.2.2)
     elevation_mask_deg: float = Field(10.0, ge=0, lt=90)
     sigma_zenith_m: float = Field(6.0, gt=0)
@@ -165,11 +168,26 @@ class NhcCfg(_Strict):
     enabled: bool = False
     rate_hz: float = Field(5.0, gt=0, le=100)
     sigma_m_s: float = Field(0.1, gt=0)
+    sigma_vertical_m_s: float | None = Field(None, gt=0)  # vertical row (sigma_m_s: lateral); None: same
     min_speed_m_s: float = Field(2.0, ge=0)
+
+
+class ZuptCfg(_Strict):
+    """Zero-velocity (and zero angular-rate) updates at standstill, detected from the IMU alone."""
+
+    enabled: bool = False
+    rate_hz: float = Field(10.0, gt=0, le=100)
+    window_s: float = Field(2.0, gt=0)  # trailing detection window
+    accel_std_m_s2: float = Field(0.15, gt=0)  # standstill: every specific-force axis spreads less
+    gyro_std_deg_s: float = Field(2.0, gt=0)  # ... and every angular-rate axis
+    sigma_m_s: float = Field(0.02, gt=0)  # velocity σ of the ZUPT
+    zaru: bool = True  # also ω_eb = 0, σ per axis = the window's gyro spread (at least the floor)
+    zaru_sigma_floor_deg_s: float = Field(0.02, gt=0)
 
 
 class ConstraintsCfg(_Strict):
     nhc: NhcCfg = Field(default_factory=NhcCfg)
+    zupt: ZuptCfg = Field(default_factory=ZuptCfg)
 
 
 class OutputCfg(_Strict):

@@ -10,16 +10,24 @@ import hashlib
 import json
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from insgnss_cli.config import Config, TextSource, TrialSources, imu_errors_si, outage_windows
+from insgnss_cli.config import Config, TextSource, TrialSources, ZuptCfg, imu_errors_si, outage_windows
 from insgnss_cli.convert import Sources, convert
 from insgnss_cli.errors import InputError
-from insgnss_cli.estimation.constraints import nhc_model
+from insgnss_cli.estimation.constraints import nhc_model, standstill, zupt_model
 from insgnss_cli.estimation.initialize import initialize
-from insgnss_cli.estimation.lc import LcMeasurement, enu_cov_to_ecef, lc_model, lc_residuals_batch
+from insgnss_cli.estimation.lc import (
+    LcMeasurement,
+    enu_cov_to_ecef,
+    lc_model,
+    lc_residuals_batch,
+    lc_velocity_model,
+    lc_velocity_residuals_batch,
+)
 from insgnss_cli.estimation.loop import Epoch, LoopOutput, LoopSettings, run_filter
 from insgnss_cli.estimation.states import layout as state_layout
 from insgnss_cli.estimation.tc import TcEpoch, TcSettings, tc_epochs, tc_innovations_batch, tc_model
@@ -212,12 +220,17 @@ def run(cfg: Config, config_text: str = "", progress=None) -> Results:
         epochs, clock0, tc_info = tc_setup(trial, cfg, layout, lever, t0, span, t[init.k_start])
         gnss_info.update(tc_info)
     else:
-        epochs = [Epoch(m.t, _lc_closure(layout, lever, m), m.n_sats) for m in meas]
+        epochs = lc_epochs(meas, layout, lever, cfg.gnss.velocity_latency_s)
     nhc = cfg.constraints.nhc
     if nhc.enabled:
         t_nhc = np.arange(t[init.k_start], t[-1], 1.0 / nhc.rate_hz)[1:]
-        model = _nhc_closure(layout, nhc.sigma_m_s, nhc.min_speed_m_s)
+        sigmas = (nhc.sigma_m_s, nhc.sigma_vertical_m_s or nhc.sigma_m_s)  # lateral, vertical row
+        model = _nhc_closure(layout, sigmas, nhc.min_speed_m_s)
         epochs = sorted(epochs + [Epoch(float(tc), model, -1) for tc in t_nhc], key=lambda e: e.t)
+    if cfg.constraints.zupt.enabled:
+        zupt, n_still = zupt_epochs(t, dth, dv, cfg.constraints.zupt, layout, t[init.k_start])
+        epochs = sorted(epochs + zupt, key=lambda e: e.t)
+        imu_info["standstill_s"] = n_still / imu_info["rate_hz"]
     u = cfg.filter.ukf
     loop = run_filter(t, dth, dv, init, epochs, layout, errors.noise.params(), settings, t0, clock0,
                       (u.alpha, u.beta, u.kappa) if cfg.filter.kind == "ukf" else None)
@@ -295,8 +308,47 @@ def _lc_closure(layout, lever, m: LcMeasurement):
     return model
 
 
-def _nhc_closure(layout, sigma: float, min_speed: float):
+def lc_epochs(meas: list[LcMeasurement], layout, lever: np.ndarray, velocity_latency_s: float) -> list[Epoch]:
+    """One LC epoch per GNSS solution; with a velocity latency (``gnss.velocity_latency_s``) the
+    velocity becomes its own epoch at t − latency, its validity time, and the position stays at t."""
+    if velocity_latency_s <= 0.0:
+        return [Epoch(m.t, _lc_closure(layout, lever, m), m.n_sats) for m in meas]
+    epochs = []
+    for m in meas:
+        epochs.append(Epoch(m.t, _lc_closure(layout, lever, replace(m, v_e=None, R_vel=None)), m.n_sats))
+        if m.v_e is not None:
+            epochs.append(Epoch(m.t - velocity_latency_s, _lc_velocity_closure(layout, lever, m), m.n_sats))
+    return sorted(epochs, key=lambda e: e.t)
+
+
+def _lc_velocity_closure(layout, lever, m: LcMeasurement):
+    def model(nav, omega_b, clock):
+        return lc_velocity_model(nav, omega_b, layout, lever, m)
+
+    model.batch = lambda navs, omega_b, clocks: lc_velocity_residuals_batch(navs, omega_b, lever, m)  # UKF
+    return model
+
+
+def _nhc_closure(layout, sigma: tuple[float, float], min_speed: float):
     return lambda nav, omega_b, clock: nhc_model(nav, layout, sigma, min_speed)
+
+
+def zupt_epochs(t: np.ndarray, dth: np.ndarray, dv: np.ndarray, z: ZuptCfg, layout,
+                t_start: float) -> tuple[list[Epoch], int]:
+    """ZUPT/ZARU epochs at ``z.rate_hz`` wherever the IMU-only detector flags standstill (each
+    epoch takes the detector's verdict at the last IMU sample at or before it: causal), and the
+    number of still samples."""
+    still, s_w = standstill(t, dth, dv, z.window_s, z.accel_std_m_s2, z.gyro_std_deg_s * DEG)
+    t_ep = np.arange(t_start, t[-1], 1.0 / z.rate_hz)[1:]
+    k = np.searchsorted(t, t_ep, side="right") - 1
+    floor = z.zaru_sigma_floor_deg_s * DEG
+    epochs = [Epoch(float(te), _zupt_closure(layout, z.sigma_m_s, np.maximum(s_w[kk], floor) if z.zaru else None), -1)
+              for te, kk in zip(t_ep, k, strict=True) if still[kk]]
+    return epochs, int(still.sum())
+
+
+def _zupt_closure(layout, sigma_v: float, sigma_w: np.ndarray | None):
+    return lambda nav, omega_b, clock: zupt_model(nav, omega_b, layout, sigma_v, sigma_w)
 
 
 def _sigma_corr(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -14,16 +14,17 @@ from conftest import ROOT, shared_file
 
 from insgnss_cli.cli import load_config
 from insgnss_cli.errors import InputError
-from insgnss_cli.estimation.constraints import nhc_model
+from insgnss_cli.estimation.constraints import nhc_model, standstill, zupt_model
 from insgnss_cli.estimation.ekf import feedback
 from insgnss_cli.estimation.kernels import _compensate
-from insgnss_cli.estimation.lc import LcMeasurement, lc_model, lc_prediction
+from insgnss_cli.estimation.lc import LcMeasurement, lc_model, lc_prediction, lc_velocity_model
 from insgnss_cli.estimation.process import ProcessNoise, discretize, process_matrices
 from insgnss_cli.estimation.states import layout
 from insgnss_cli.nav.earth import geodetic_to_ecef
 from insgnss_cli.nav.frames import euler_to_q_b_e, quat_multiply, quat_to_dcm, quat_to_rotvec, rotvec_to_quat
 from insgnss_cli.nav.strapdown import strapdown_step
-from insgnss_cli.pipeline import run
+from insgnss_cli.pipeline import lc_epochs, run
+from insgnss_cli.store import Trial
 
 DT = 0.005
 F_B = np.array([0.3, 1.2, 9.9])  # body specific force [m/s²]
@@ -129,6 +130,76 @@ def test_nhc_H_matches_finite_differences():
         est, _ = _perturb(nav, dx, L)
         z1 = nhc_model(est, L, 0.1, 1.0)[0]
         np.testing.assert_allclose(z1 - z0, H @ dx, atol=1e-3 * eps * 12)
+
+
+def test_epochs_that_share_a_time_are_all_processed(tmp_path):
+    """NHC at 1 Hz falls on the 1 Hz GNSS epochs: both updates run (none is dropped as 'already
+    there'), and the alignment epoch's fix, which set the initial state, is not used again."""
+    cfg, _ = load_config(ROOT / "configs" / "demo.yaml", [
+        "constraints.nhc.enabled=true", "constraints.nhc.rate_hz=1", "constraints.nhc.min_speed_m_s=0",
+        "gnss.outages=[]", f"output.dir={tmp_path}", "output.plots=false"])
+    r = run(cfg).report
+    pos = Trial(next((tmp_path / ".cache").glob("trial-*.h5")))["gnss/pos"]
+    t_start = r["alignment"]["start_t"]
+    after_start = int(((pos["t"] > t_start) & (pos["sol_status"] == 0)).sum())
+    counts = r["innovations"]
+    assert counts["pos_n"]["count"] == after_start
+    assert counts["nhc_x"]["count"] >= after_start  # every second from the start, GNSS or not
+    assert r["update_counts"]["tested"] == counts["pos_n"]["count"] + counts["nhc_x"]["count"]
+
+
+def test_nhc_rows_take_their_own_sigma():
+    L = layout(15, "lc")
+    _, _, R, _ = nhc_model(_nav0(), L, (0.05, 0.2), 1.0)
+    np.testing.assert_allclose(np.diag(R), [0.05**2, 0.2**2])
+    assert nhc_model(_nav0(), L, 0.1, 1.0)[2][1, 1] == pytest.approx(0.01)
+
+
+@pytest.mark.parametrize("states", [15, 27])
+def test_zupt_zaru_H_matches_finite_differences(states):
+    L = layout(states, "lc")
+    nav, omega = _nav0(), np.array([0.002, -0.001, 0.003])
+    nav[3:6] = [0.01, -0.02, 0.005]  # (nearly) at rest
+    z0, H, R, kinds = zupt_model(nav, omega, L, 0.02, np.full(3, 1e-3))
+    assert kinds == ["zupt"] * 3 + ["zaru"] * 3 and R.shape == (6, 6)
+    rng = np.random.default_rng(4)
+    for block, eps in (("vel", 0.01), ("att", 1e-3), ("bg", 1e-5)):
+        dx = np.zeros(L.n)
+        dx[L[block]] = eps * rng.standard_normal(3)
+        est, sens = _perturb(nav, dx, L)
+        z1 = zupt_model(est, omega + sens[3:6], L, 0.02, np.full(3, 1e-3))[0]
+        np.testing.assert_allclose(z1 - z0, H @ dx, atol=1e-3 * eps + 1e-12)
+    assert zupt_model(nav, omega, L, 0.02, None)[1].shape == (3, L.n)  # ZUPT alone
+
+
+def test_standstill_detector_is_causal_and_separates_rest_from_driving():
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 20.0, 0.01)
+    f = np.tile([0.0, 0.0, 9.8], (len(t), 1)) + 0.03 * rng.standard_normal((len(t), 3))
+    w = 0.002 * rng.standard_normal((len(t), 3))
+    moving = (t >= 8.0) & (t < 12.0)
+    f[moving] += 0.5 * rng.standard_normal((moving.sum(), 3))  # road vibration
+    still, s_w = standstill(t, w * 0.01, f * 0.01, 2.0, 0.15, np.radians(2.0))
+    assert not still[t < 2.0].any()  # no full window yet
+    assert still[(t >= 2.0) & (t < 8.0)].all()
+    assert not still[(t >= 8.3) & (t < 12.0)].any()  # flagged moving within a few samples of vibration
+    assert not still[(t >= 12.0) & (t < 13.5)].any()  # the trailing window still holds vibration
+    assert still[t >= 14.0].all() and s_w.shape == (len(t), 3)
+
+
+def test_velocity_latency_splits_the_lc_epoch():
+    L = layout(15, "lc")
+    nav, lever, omega = _nav0(), np.array([0.3, -0.5, 1.2]), np.array([0.02, -0.01, 0.3])
+    m = LcMeasurement(10.0, np.zeros(3), np.zeros(3), np.eye(3), 2.0 * np.eye(3), 9)
+    z, H, R, _ = lc_model(nav, omega, L, lever, m)
+    zv, Hv, Rv, kinds = lc_velocity_model(nav, omega, L, lever, m)
+    np.testing.assert_allclose(zv, z[3:])
+    np.testing.assert_allclose(Hv, H[3:])
+    assert kinds == ["vel"] * 3 and np.all(Rv == 2.0 * np.eye(3))
+    eps = lc_epochs([m], L, lever, 0.125)
+    assert [e.t for e in eps] == [9.875, 10.0] and [e.n_sats for e in eps] == [9, 9]
+    assert eps[1].model(nav, omega, None)[3] == ["pos"] * 3
+    assert [e.t for e in lc_epochs([m], L, lever, 0.0)] == [10.0]
 
 
 def test_feedback_and_reset_leave_the_total_state_unchanged():
@@ -242,9 +313,9 @@ def test_real_drive_outage_drift_beats_the_dataset_authors_filter(length, tmp_pa
     assert _real_drift(length, tmp_path) < AUTHOR_DRIFT[length]
 
 
-@pytest.mark.xfail(strict=True, reason="issue target not met yet: 1.66 m (10 s) and 16.3 m (30 s) measured")
 @pytest.mark.parametrize("length", [10, 30])
 def test_real_drive_outage_drift_meets_the_issue_target(length, tmp_path):
+    """1.29 m and 7.74 m measured (docs/real-data-lc.md)."""
     assert _real_drift(length, tmp_path) <= TARGET_DRIFT[length]
 
 

@@ -103,6 +103,21 @@ def _residuals(ant: Antenna, meas: LcMeasurement) -> np.ndarray:
     return dr if meas.v_e is None else np.concatenate((dr, ant.v_e - meas.v_e), axis=-1)
 
 
+def lc_velocity_model(nav: np.ndarray, omega_ib_b: np.ndarray, layout: StateLayout, lever_b: np.ndarray,
+                      meas: LcMeasurement) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """(z, H, R, kinds) for the velocity of one GNSS epoch alone (eq. 4.2 and its rows of eq. 4.4),
+    processed at the velocity's own validity time when the receiver reports it with a latency."""
+    ant = antenna(nav, omega_ib_b, lever_b)
+    _, H_vel = antenna_jacobians(ant, omega_ib_b, lever_b, layout)
+    return ant.v_e - meas.v_e, H_vel, meas.R_vel, ["vel"] * 3
+
+
+def lc_velocity_residuals_batch(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray,
+                                meas: LcMeasurement) -> np.ndarray:
+    """z = v̂_a(x_i) − v (M, 3) of many candidate states at once (the UKF's sigma points)."""
+    return antenna(navs, omega_ib_b, lever_b).v_e - meas.v_e
+
+
 def lc_prediction(nav: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """h(x̂): predicted antenna position and velocity (eqs 4.1, 4.2)."""
     ant = antenna(nav, omega_ib_b, lever_b)

@@ -123,10 +123,12 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
         if "clk" in layout:
             clock[:] -= mean[[layout.offset("clk"), layout.offset("clk_drift")]]
 
+    t_start = t[k0]  # the alignment epoch: its measurement initialized the state, not used again
     for ep in epochs:
-        if ep.t <= cur[kernels.C_T] or ep.t > t[-1]:
+        if ep.t <= t_start or ep.t < cur[kernels.C_T] or ep.t > t[-1]:
             continue
-        advance(ep.t)
+        if ep.t > cur[kernels.C_T]:  # epochs at the same time (e.g. GNSS and a constraint) share it
+            advance(ep.t)
         k = min(int(cur[kernels.C_K]), len(t) - 1)
         omega_b = (dtheta[k] / (t[k] - t[k - 1]) - sens[3:6] - sens[9:12]) / (1.0 + sens[15:18])
         if sigma is None:
