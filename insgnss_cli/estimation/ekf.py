@@ -7,8 +7,8 @@ from functools import cache
 
 import numpy as np
 from numba import njit
-from scipy.stats import chi2
 
+from insgnss_cli.chi2 import chi2_ppf
 from insgnss_cli.errors import InputError
 from insgnss_cli.estimation.states import I_ATT, I_BA, I_BA_TON, I_BG, I_BG_TON, I_POS, I_SA, I_SG, I_VEL, StateLayout
 from insgnss_cli.nav.frames import quat_conjugate, quat_multiply, quat_normalize, quat_to_rotvec, rotvec_to_quat
@@ -29,7 +29,7 @@ class UpdateResult:
 @cache  # called at every epoch with the same few (dof, probability) pairs
 def gate_threshold(dof: int, probability: float) -> float:
     """χ² gate: the ``probability`` quantile of χ²(dof)."""
-    return float(chi2.ppf(probability, dof))
+    return float(chi2_ppf(probability, dof))
 
 
 @dataclass

@@ -12,8 +12,8 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
-from scipy.stats import chi2
 
+from insgnss_cli.chi2 import chi2_ppf
 from insgnss_cli.errors import InputError
 from insgnss_cli.nav.earth import C_e_l, geodetic_to_ecef
 from insgnss_cli.nav.frames import euler_to_C_b_l
@@ -273,6 +273,9 @@ def outage_drift_rms(drifts: Sequence[OutageDrift]) -> float:
 # consistency: NEES
 
 
+NEES_CHUNK = 65536  # epochs per linear solve in :func:`nees`
+
+
 def nees(err: np.ndarray, cov: np.ndarray) -> np.ndarray:
     """Normalized estimation error squared ``e_k^T P_k^-1 e_k`` per epoch; err (N, k), cov (N, k, k).
 
@@ -281,10 +284,12 @@ def nees(err: np.ndarray, cov: np.ndarray) -> np.ndarray:
     err = np.asarray(err, dtype=float)
     cov = np.asarray(cov, dtype=float)
     out = np.full(len(err), np.nan)
-    ok = np.isfinite(err).all(axis=1) & np.isfinite(cov).all(axis=(1, 2))
-    if ok.any():
-        x = np.linalg.solve(cov[ok], err[ok][..., None])[..., 0]
-        out[ok] = np.sum(err[ok] * x, axis=1)
+    for a in range(0, len(err), NEES_CHUNK):  # in chunks: the solver's copies stay small
+        e, c = err[a : a + NEES_CHUNK], cov[a : a + NEES_CHUNK]
+        ok = np.isfinite(e).all(axis=1) & np.isfinite(c).all(axis=(1, 2))
+        if ok.any():
+            x = np.linalg.solve(c[ok], e[ok][..., None])[..., 0]
+            out[a : a + NEES_CHUNK][ok] = np.sum(e[ok] * x, axis=1)
     return out
 
 
@@ -329,11 +334,11 @@ def nees_consistency(values: np.ndarray, dof: int, confidence: float = 0.95) -> 
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     tails = np.array([(1.0 - confidence) / 2.0, (1.0 + confidence) / 2.0])
-    lo, hi = (float(b) for b in chi2.ppf(tails, dof))
+    lo, hi = (float(b) for b in chi2_ppf(tails, dof))
     n = len(v)
     if n == 0:
         return NeesSummary(dof, 0, confidence, (lo, hi), np.nan, np.nan, (np.nan, np.nan))
-    mean_lo, mean_hi = (float(b) for b in chi2.ppf(tails, n * dof) / n)
+    mean_lo, mean_hi = (float(b) for b in chi2_ppf(tails, n * dof) / n)
     frac = float(np.mean((v >= lo) & (v <= hi)))
     return NeesSummary(dof, n, confidence, (lo, hi), frac, float(np.mean(v)), (mean_lo, mean_hi))
 

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.stats import chi2
 
+from insgnss_cli.chi2 import chi2_isf
 from insgnss_cli.errors import InputError
 from insgnss_cli.gnss import corrections as corr
 from insgnss_cli.gnss.ephemeris import (
@@ -443,7 +443,7 @@ def spp_batch(
     cfg = config or SppConfig()
     pr = _prepare(obs, epochs, eph, iono_alpha, iono_beta, cfg)
     n_max = int(max(pr.counts.max(initial=0), 5))
-    chi2_thr = chi2.isf(cfg.p_false_alarm, np.arange(1, n_max + 1))  # index m − 4 ↔ dof m − 4
+    chi2_thr = chi2_isf(cfg.p_false_alarm, np.arange(1, n_max + 1))  # index m − 4 ↔ dof m − 4
     chi2_thr = np.concatenate(([np.inf], chi2_thr))
     no_eph = (pr.counts < 4) & (pr.n_observed >= 4)
     x, p_pos, q, v, p_vel, n_used, n_excl, status, used, res = _epoch_loop(

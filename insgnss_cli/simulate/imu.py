@@ -25,13 +25,18 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
 from insgnss_cli.errors import InputError
 from insgnss_cli.nav.strapdown import exact_increments
-from insgnss_cli.simulate.trajectory import Truth
+
+# annotations only: the trajectory module imports scipy.interpolate (~60 MB resident), which a
+# filter run does not need, and the filter's config imports PRESETS from here
+if TYPE_CHECKING:
+    from insgnss_cli.simulate.trajectory import Truth
 
 G0 = 9.80665  # standard gravity, for mg and g [m/s^2]
 _DEG = np.pi / 180.0
