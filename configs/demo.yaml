@@ -10,6 +10,7 @@ filter:
   kind: ekf
   coupling: lc
   states: 15                 # 15 or 27 (lc); 17 or 29 (tc)
+  # consider_scale_factors: true   # 15/17 states: scale factors kept in P, never estimated (Schmidt)
 imu:
   preset: adis16488          # noise and bias model; any key can be overridden (arw_deg_rt_h, ...)
 gnss:
