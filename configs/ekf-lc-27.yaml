@@ -10,6 +10,10 @@ imu: {preset: adis16488}
 gnss:
   source: bestpos             # TC aligns on single-point fixes of the same observations
   lever_arm_m: [0.0, 0.4, 1.3]
+  # the sample receiver's error model, as in demo.yaml (sample_logs/scenario.yaml)
+  vel_sigma_per_pos_sigma: 0.0424
+  pos_error_tau_s: 1.0
+  pos_error_correlated_fraction: 0.5
 
 alignment: {mode: static}
 output: {dir: ../demo_out/ekf_lc_27, rate_hz: 50, plots: true}
