@@ -20,14 +20,7 @@ from insgnss_cli.convert import Sources, convert
 from insgnss_cli.errors import InputError
 from insgnss_cli.estimation.constraints import nhc_model, standstill, zupt_model
 from insgnss_cli.estimation.initialize import initialize
-from insgnss_cli.estimation.lc import (
-    LcMeasurement,
-    enu_cov_to_ecef,
-    lc_model,
-    lc_residuals_batch,
-    lc_velocity_model,
-    lc_velocity_residuals_batch,
-)
+from insgnss_cli.estimation.lc import LcMeasurement, enu_cov_to_ecef, lc_model, lc_residuals_batch
 from insgnss_cli.estimation.loop import Epoch, LoopOutput, LoopSettings, run_filter
 from insgnss_cli.estimation.states import layout as state_layout
 from insgnss_cli.estimation.tc import TcEpoch, TcSettings, tc_epochs, tc_innovations_batch, tc_model
@@ -317,16 +310,9 @@ def lc_epochs(meas: list[LcMeasurement], layout, lever: np.ndarray, velocity_lat
     for m in meas:
         epochs.append(Epoch(m.t, _lc_closure(layout, lever, replace(m, v_e=None, R_vel=None)), m.n_sats))
         if m.v_e is not None:
-            epochs.append(Epoch(m.t - velocity_latency_s, _lc_velocity_closure(layout, lever, m), m.n_sats))
+            velocity = replace(m, t=m.t - velocity_latency_s, r_e=None, R_pos=None)
+            epochs.append(Epoch(velocity.t, _lc_closure(layout, lever, velocity), m.n_sats))
     return sorted(epochs, key=lambda e: e.t)
-
-
-def _lc_velocity_closure(layout, lever, m: LcMeasurement):
-    def model(nav, omega_b, clock):
-        return lc_velocity_model(nav, omega_b, layout, lever, m)
-
-    model.batch = lambda navs, omega_b, clocks: lc_velocity_residuals_batch(navs, omega_b, lever, m)  # UKF
-    return model
 
 
 def _nhc_closure(layout, sigma: tuple[float, float], min_speed: float):

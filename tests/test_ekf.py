@@ -17,7 +17,7 @@ from insgnss_cli.errors import InputError
 from insgnss_cli.estimation.constraints import nhc_model, standstill, zupt_model
 from insgnss_cli.estimation.ekf import feedback
 from insgnss_cli.estimation.kernels import _compensate
-from insgnss_cli.estimation.lc import LcMeasurement, lc_model, lc_prediction, lc_velocity_model
+from insgnss_cli.estimation.lc import LcMeasurement, lc_model, lc_prediction
 from insgnss_cli.estimation.process import ProcessNoise, discretize, process_matrices
 from insgnss_cli.estimation.states import layout
 from insgnss_cli.nav.earth import geodetic_to_ecef
@@ -192,11 +192,11 @@ def test_velocity_latency_splits_the_lc_epoch():
     nav, lever, omega = _nav0(), np.array([0.3, -0.5, 1.2]), np.array([0.02, -0.01, 0.3])
     m = LcMeasurement(10.0, np.zeros(3), np.zeros(3), np.eye(3), 2.0 * np.eye(3), 9)
     z, H, R, _ = lc_model(nav, omega, L, lever, m)
-    zv, Hv, Rv, kinds = lc_velocity_model(nav, omega, L, lever, m)
+    eps = lc_epochs([m], L, lever, 0.125)
+    zv, Hv, Rv, kinds = eps[0].model(nav, omega, None)  # the velocity, at its validity time
     np.testing.assert_allclose(zv, z[3:])
     np.testing.assert_allclose(Hv, H[3:])
     assert kinds == ["vel"] * 3 and np.all(Rv == 2.0 * np.eye(3))
-    eps = lc_epochs([m], L, lever, 0.125)
     assert [e.t for e in eps] == [9.875, 10.0] and [e.n_sats for e in eps] == [9, 9]
     assert eps[1].model(nav, omega, None)[3] == ["pos"] * 3
     assert [e.t for e in lc_epochs([m], L, lever, 0.0)] == [10.0]

@@ -62,10 +62,9 @@ def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,
                  consider: np.ndarray | None = None) -> UpdateResult:
     """Kalman update (eqs 3.10–3.12; UKF eqs 3.37–3.40): gate on zᵀS⁻¹z, then P in place.
 
-    EKF: K = P Hᵀ S⁻¹ and P in Joseph form. UKF: K = −Pxz S⁻¹ and P − K S Kᵀ.
-    ``consider`` (bool mask, n) marks consider states (Schmidt–Kalman): their gain rows are set to
-    zero, and P is updated with the form that holds for any gain — Joseph (EKF), or with
-    H P = −Pxzᵀ, P + K Pxzᵀ + Pxz Kᵀ + K S Kᵀ (UKF).
+    EKF: K = P Hᵀ S⁻¹ and P in Joseph form. UKF: K = −Pxz S⁻¹ and, with H P = −Pxzᵀ,
+    P + K Pxzᵀ + Pxz Kᵀ + K S Kᵀ (= P − K S Kᵀ for this K). ``consider`` (bool mask, n) marks
+    consider states (Schmidt–Kalman): their gain rows are set to zero; both P forms hold for any gain.
     """
     S = inn.S
     try:
@@ -84,12 +83,10 @@ def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,
         P[:, :] = A @ P @ A.T + K @ inn.R @ K.T  # Joseph form (valid for any K)
     else:
         K = -np.linalg.solve(L.T, np.linalg.solve(L, inn.Pxz.T)).T  # K = −Pxz S⁻¹
-        if consider is None:
-            P[:, :] = P - K @ S @ K.T
-        else:
+        if consider is not None:
             K[consider] = 0.0
-            KP = K @ inn.Pxz.T
-            P[:, :] = P + KP + KP.T + K @ S @ K.T
+        KP = K @ inn.Pxz.T  # = −K S Kᵀ for the unmodified gain: P − K S Kᵀ
+        P[:, :] = P + KP + KP.T + K @ S @ K.T
     P[:, :] = 0.5 * (P + P.T)
     return UpdateResult(K @ inn.z, True, nis, S)
 

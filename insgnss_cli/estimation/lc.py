@@ -26,9 +26,9 @@ class LcMeasurement:
     """One GNSS solution epoch (ECEF), with its ENU σ's."""
 
     t: float
-    r_e: np.ndarray
+    r_e: np.ndarray | None  # None: a velocity-only epoch (velocity reported with a latency)
     v_e: np.ndarray | None  # None when the epoch has no velocity
-    R_pos: np.ndarray  # 3×3 ECEF
+    R_pos: np.ndarray | None  # 3×3 ECEF
     R_vel: np.ndarray | None
     n_sats: int = 0  # satellites in the GNSS solution (for the report)
 
@@ -80,14 +80,16 @@ def antenna_jacobians(ant: Antenna, omega_ib_b: np.ndarray, lever_b: np.ndarray,
 
 def lc_model(nav: np.ndarray, omega_ib_b: np.ndarray, layout: StateLayout, lever_b: np.ndarray,
              meas: LcMeasurement) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """(z, H, R, kinds) for the position (and velocity, when present) of one GNSS epoch."""
+    """(z, H, R, kinds) for the position and/or velocity of one GNSS epoch (whichever it holds)."""
     ant = antenna(nav, omega_ib_b, lever_b)
     H_pos, H_vel = antenna_jacobians(ant, omega_ib_b, lever_b, layout)
-    if meas.v_e is None:
-        return _residuals(ant, meas), H_pos, meas.R_pos, ["pos"] * 3
-    R = np.zeros((6, 6))
-    R[:3, :3], R[3:, 3:] = meas.R_pos, meas.R_vel
-    return _residuals(ant, meas), np.vstack((H_pos, H_vel)), R, ["pos"] * 3 + ["vel"] * 3
+    rows = [(H_pos, meas.R_pos, "pos", meas.r_e), (H_vel, meas.R_vel, "vel", meas.v_e)]
+    rows = [(H, R_block, kind) for H, R_block, kind, measured in rows if measured is not None]
+    R = np.zeros((3 * len(rows), 3 * len(rows)))
+    for i, (_, R_block, _) in enumerate(rows):
+        R[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = R_block
+    kinds = [kind for _, _, kind in rows for _ in range(3)]
+    return _residuals(ant, meas), np.vstack([H for H, _, _ in rows]), R, kinds
 
 
 def lc_residuals_batch(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray,
@@ -98,24 +100,9 @@ def lc_residuals_batch(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.nda
 
 
 def _residuals(ant: Antenna, meas: LcMeasurement) -> np.ndarray:
-    """Predicted minus measured antenna position (and velocity, when measured): eq. 4.18."""
-    dr = ant.r_e - meas.r_e
-    return dr if meas.v_e is None else np.concatenate((dr, ant.v_e - meas.v_e), axis=-1)
-
-
-def lc_velocity_model(nav: np.ndarray, omega_ib_b: np.ndarray, layout: StateLayout, lever_b: np.ndarray,
-                      meas: LcMeasurement) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """(z, H, R, kinds) for the velocity of one GNSS epoch alone (eq. 4.2 and its rows of eq. 4.4),
-    processed at the velocity's own validity time when the receiver reports it with a latency."""
-    ant = antenna(nav, omega_ib_b, lever_b)
-    _, H_vel = antenna_jacobians(ant, omega_ib_b, lever_b, layout)
-    return ant.v_e - meas.v_e, H_vel, meas.R_vel, ["vel"] * 3
-
-
-def lc_velocity_residuals_batch(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray,
-                                meas: LcMeasurement) -> np.ndarray:
-    """z = v̂_a(x_i) − v (M, 3) of many candidate states at once (the UKF's sigma points)."""
-    return antenna(navs, omega_ib_b, lever_b).v_e - meas.v_e
+    """Predicted minus measured antenna position and/or velocity (whichever was measured): eq. 4.18."""
+    parts = [pred - y for pred, y in ((ant.r_e, meas.r_e), (ant.v_e, meas.v_e)) if y is not None]
+    return np.concatenate(parts, axis=-1)
 
 
 def lc_prediction(nav: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -81,7 +81,7 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     tested = rejected = forced = streak = updates = rows_rejected = 0
     clock = np.zeros(2) if clock0 is None else np.asarray(clock0, dtype=float).copy()
     clock_rec: list[tuple[float, float, float]] = []
-    threads_used = [1]  # most threads the sigma-point loop ran on
+    threads_used = 1  # most threads the sigma-point loop ran on
 
     sigma = SigmaPoints(ukf_weights(layout.n, *ukf), layout["att"]) if ukf is not None else None
     dummy = (np.zeros(1), np.zeros((1, 10)), np.zeros((1, layout.n), np.float32), np.zeros((1, 3, 3, 3), np.float32),
@@ -93,6 +93,7 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
 
     def advance(t_stop: float) -> None:
         """EKF: mechanize and propagate P. UKF: also mechanize every sigma point (eqs 3.31–3.34)."""
+        nonlocal threads_used
         t_from, k_next = cur[kernels.C_T], int(cur[kernels.C_K])
         if sigma is None or not np.isfinite(t_stop):
             propagate(t_stop, nav, prev, P, cur, acc, (out_t, out_nav, out_pdiag, out_pblk, out_sens), s.out_every)
@@ -108,10 +109,9 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
         n_threads = threads.budget()
         if n_threads > 1:
             numba.set_num_threads(n_threads)
-            kernels.propagate_points_parallel(t, dtheta, dvel, t_from, t_stop, k_next, navs[1:], prevs[1:], senss[1:])
-        else:
-            kernels.propagate_points(t, dtheta, dvel, t_from, t_stop, k_next, navs[1:], prevs[1:], senss[1:])
-        threads_used[0] = max(threads_used[0], n_threads)
+        points = kernels.propagate_points_parallel if n_threads > 1 else kernels.propagate_points
+        points(t, dtheta, dvel, t_from, t_stop, k_next, navs[1:], prevs[1:], senss[1:])
+        threads_used = max(threads_used, n_threads)
         navs[0] = nav
         clocks[:, 0] += clocks[:, 1] * (t_stop - t_from)
         mean, cov = sigma.mean_cov(candidate_errors(navs, senss, clocks, layout))
@@ -179,7 +179,7 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
               "ukf_cholesky_repairs": sigma.repairs if sigma else 0,
               "ukf_narrowed_draws": sigma.narrowed if sigma else 0}
     return LoopOutput(out_t[:m], out_nav[:m], out_pdiag[:m], out_pblk[:m], out_sens[:m], n_sats, innov, counts,
-                      updates, np.asarray(clock_rec).reshape(-1, 3), threads_used[0])
+                      updates, np.asarray(clock_rec).reshape(-1, 3), threads_used)
 
 
 def _record(rec: dict, t: float, inn: Innovation, accepted: bool, nav: np.ndarray) -> None:
