@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from insgnss_cli.estimation.process import discretize, error_dynamics
+from insgnss_cli.estimation.process import error_dynamics, nonzero_columns, transition_offset_into
 from insgnss_cli.estimation.states import MIS_COL, MIS_ROW
 from insgnss_cli.nav.frames import quat_to_dcm
 from insgnss_cli.nav.strapdown import strapdown_into
@@ -31,45 +31,61 @@ C_K, C_FRAC, C_T, C_COV_DT, C_OUT = 0, 1, 2, 3, 4
 N_CUR = 6
 N_OUT_NAV = 10  # r, v, q
 N_SENS = 18
+ROWS_PER_BLOCK = 8  # sigma points a thread mechanizes side by side (propagate_points_parallel)
+
+
+@njit(cache=True)
+def _compensate_into(dth: np.ndarray, dv: np.ndarray, share: float, dt: float, sens: np.ndarray,
+                     out: np.ndarray) -> None:
+    """``share`` of the measured increments → compensated, into ``out`` = (dθ, dv) (6):
+    (x̃ − (b + b_ton)Δt) / (1 + s) per axis, then, with the long sensor vector, the misalignment
+    removed to first order: x ← x − M̂ x (x̃ = (I + M) x)."""
+    for i in range(3):
+        out[3 + i] = (dv[i] * share - (sens[i] + sens[6 + i]) * dt) / (1.0 + sens[12 + i])
+        out[i] = (dth[i] * share - (sens[3 + i] + sens[9 + i]) * dt) / (1.0 + sens[15 + i])
+    if sens.shape[0] > 18:
+        dth_m, dv_m = (out[0], out[1], out[2]), (out[3], out[4], out[5])  # x before the correction
+        for k in range(6):
+            i, j = MIS_ROW[k], MIS_COL[k]
+            out[3 + i] -= sens[18 + k] * dv_m[j]
+            out[i] -= sens[24 + k] * dth_m[j]
 
 
 @njit(cache=True)
 def _compensate(dth: np.ndarray, dv: np.ndarray, dt: float, sens: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Measured increments → compensated: (x̃ − (b + b_ton)Δt) / (1 + s) per axis, then, with the
-    long sensor vector, the misalignment removed to first order: x ← x − M̂ x (x̃ = (I + M) x)."""
-    dth_c, dv_c = np.empty(3), np.empty(3)
-    for i in range(3):
-        dv_c[i] = (dv[i] - (sens[i] + sens[6 + i]) * dt) / (1.0 + sens[12 + i])
-        dth_c[i] = (dth[i] - (sens[3 + i] + sens[9 + i]) * dt) / (1.0 + sens[15 + i])
-    if sens.shape[0] > 18:
-        dv_m, dth_m = dv_c.copy(), dth_c.copy()
-        for k in range(6):
-            i, j = MIS_ROW[k], MIS_COL[k]
-            dv_c[i] -= sens[18 + k] * dv_m[j]
-            dth_c[i] -= sens[24 + k] * dth_m[j]
-    return dth_c, dv_c
+    """:func:`_compensate_into` of a whole sample, as new arrays (dθ, dv)."""
+    out = np.empty(6)
+    _compensate_into(dth, dv, 1.0, dt, sens, out)
+    return out[0:3], out[3:6]
 
 
 @njit(cache=True)
 def _advance(dtheta_k: np.ndarray, dvel_k: np.ndarray, share: float, step: float, nav: np.ndarray,
-             prev: np.ndarray, sens: np.ndarray) -> None:
-    """Mechanize over ``share`` of one sample (``step`` seconds): compensate, strapdown, keep the
-    compensated increments in ``prev`` for the next step's coning/sculling."""
-    dth_c, dv_c = _compensate(dtheta_k * share, dvel_k * share, step, sens)
-    strapdown_into(nav[0:3], nav[3:6], nav[6:10], prev[0:3], prev[3:6], dth_c, dv_c, step, nav)
-    prev[0:3], prev[3:6] = dth_c, dv_c
+             prev: np.ndarray, sens: np.ndarray, work: np.ndarray) -> None:
+    """Mechanize over ``share`` of one sample (``step`` seconds): compensate (into the scratch
+    ``work``, 6), strapdown, keep the compensated increments in ``prev`` for the next step's
+    coning/sculling."""
+    _compensate_into(dtheta_k, dvel_k, share, step, sens, work)
+    strapdown_into(nav[0:3], nav[3:6], nav[6:10], prev[0:3], prev[3:6], work[0:3], work[3:6], step, nav)
+    for i in range(6):
+        prev[i] = work[i]
 
 
 @njit(cache=True)
-def _propagate_point(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_from: float, t_stop: float,
-                     k_next: int, nav: np.ndarray, prev: np.ndarray, sens: np.ndarray) -> None:
-    """Advance one state candidate from ``t_from`` to ``t_stop`` with the sample splitting of :func:`propagate`."""
+def _propagate_rows(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_from: float, t_stop: float,
+                    k_next: int, navs: np.ndarray, prevs: np.ndarray, senss: np.ndarray, j0: int, j1: int) -> None:
+    """Advance the state candidates j0 ≤ j < j1 from ``t_from`` to ``t_stop`` with the sample
+    splitting of :func:`propagate`, sample by sample, all candidates at each sample: their
+    mechanizations are independent chains, which the processor overlaps."""
     n_samples = t.shape[0]
+    work = np.empty(6)
     k, t_cur = k_next, t_from
     while k < n_samples and t_cur < t_stop:
         t_to = min(t[k], t_stop)
         if t_to > t_cur:
-            _advance(dtheta[k], dvel[k], (t_to - t_cur) / (t[k] - t[k - 1]), t_to - t_cur, nav, prev, sens)
+            share, step = (t_to - t_cur) / (t[k] - t[k - 1]), t_to - t_cur
+            for j in range(j0, j1):
+                _advance(dtheta[k], dvel[k], share, step, navs[j], prevs[j], senss[j], work)
             t_cur = t_to
         if t_to < t[k]:
             break
@@ -80,32 +96,79 @@ def _propagate_point(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_from
 def propagate_points(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_from: float, t_stop: float,
                      k_next: int, navs: np.ndarray, prevs: np.ndarray, senss: np.ndarray) -> None:
     """Advance many state candidates (sigma points; rows of navs/prevs/senss) through the same increments."""
-    for j in range(navs.shape[0]):
-        _propagate_point(t, dtheta, dvel, t_from, t_stop, k_next, navs[j], prevs[j], senss[j])
+    _propagate_rows(t, dtheta, dvel, t_from, t_stop, k_next, navs, prevs, senss, 0, navs.shape[0])
 
 
 @njit(cache=True, parallel=True)
 def propagate_points_parallel(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_from: float, t_stop: float,
                               k_next: int, navs: np.ndarray, prevs: np.ndarray, senss: np.ndarray) -> None:
-    """:func:`propagate_points` with the candidates shared among numba's threads (they are independent)."""
-    for j in prange(navs.shape[0]):
-        _propagate_point(t, dtheta, dvel, t_from, t_stop, k_next, navs[j], prevs[j], senss[j])
+    """:func:`propagate_points` with the candidates shared among numba's threads (they are independent),
+    in blocks of :data:`ROWS_PER_BLOCK` rows."""
+    m = navs.shape[0]
+    for b in prange((m + ROWS_PER_BLOCK - 1) // ROWS_PER_BLOCK):
+        j0 = b * ROWS_PER_BLOCK
+        _propagate_rows(t, dtheta, dvel, t_from, t_stop, k_next, navs, prevs, senss, j0, min(j0 + ROWS_PER_BLOCK, m))
 
 
 @njit(cache=True)
-def _propagate_cov(P: np.ndarray, F: np.ndarray, Qc: np.ndarray, off: np.ndarray, nav: np.ndarray,
-                   acc: np.ndarray, dt: float, proc: np.ndarray, phi_acc: np.ndarray) -> None:
-    """P ← Φ P Φᵀ + Qd over one covariance step; Φ also accumulated into ``phi_acc`` when it is
-    n×n (the smoother's transition between nodes; a 0×0 array when not smoothing)."""
-    C = quat_to_dcm(nav[6:10])
-    f_b = acc[3:6] / dt
-    w_b = acc[0:3] / dt
-    error_dynamics(F, Qc, off, nav[0:3], C, f_b, w_b, proc)
-    Phi, Qd = discretize(F, Qc, dt)
-    Pn = Phi @ P @ Phi.T + Qd
-    P[:, :] = 0.5 * (Pn + Pn.T)
-    if phi_acc.shape[0] == P.shape[0]:
-        phi_acc[:, :] = Phi @ phi_acc
+def _cov_scratch(n: int) -> tuple:
+    """Work arrays of :func:`_propagate_cov` for n states: F, Q_c, M = Φ − I, a product (n×n), the
+    nonzero columns of each row of M (cols[i, :cnt[i]]), and the mean rates (ω_b, f_b) (6)."""
+    return (np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)),
+            np.zeros((n, n), np.int64), np.zeros(n, np.int64), np.zeros(6))
+
+
+@njit(cache=True)
+def _phi_times_into(out: np.ndarray, M: np.ndarray, cols: np.ndarray, cnt: np.ndarray, X: np.ndarray) -> None:
+    """out = Φ X = X + M X (Φ = I + M), over the nonzeros of M."""
+    for i in range(X.shape[0]):
+        for j in range(X.shape[1]):
+            out[i, j] = X[i, j]
+        for t in range(cnt[i]):
+            k = cols[i, t]
+            m = M[i, k]
+            for j in range(X.shape[1]):
+                out[i, j] += m * X[k, j]
+
+
+@njit(cache=True)
+def _times_phi_t_into(P: np.ndarray, A: np.ndarray, M: np.ndarray, cols: np.ndarray, cnt: np.ndarray) -> None:
+    """P = A Φᵀ = A + A Mᵀ for A = Φ X with X symmetric: the upper triangle, mirrored (the result is
+    symmetric in exact arithmetic)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(i, n):
+            s = A[i, j]
+            for t in range(cnt[j]):
+                k = cols[j, t]
+                s += A[i, k] * M[j, k]
+            P[i, j] = s
+            P[j, i] = s
+
+
+@njit(cache=True)
+def _propagate_cov(P: np.ndarray, scratch: tuple, off: np.ndarray, nav: np.ndarray, acc: np.ndarray, dt: float,
+                   proc: np.ndarray, phi_acc: np.ndarray) -> None:
+    """P ← Φ P Φᵀ + Qd over one covariance step (eqs. 3.7, 3.9; :func:`process.discretize`) with the
+    products over the nonzeros of M = Φ − I; Φ also accumulated into ``phi_acc`` when it is n×n (the
+    smoother's transition between nodes; a 0×0 array when not smoothing). ``scratch``: :func:`_cov_scratch`."""
+    F, Qc, M, A, cols, cnt, rates = scratch
+    n = P.shape[0]
+    for i in range(6):
+        rates[i] = acc[i] / dt
+    error_dynamics(F, Qc, off, nav[0:3], quat_to_dcm(nav[6:10]), rates[3:6], rates[0:3], proc)
+    transition_offset_into(M, F, dt, cols, cnt)
+    nonzero_columns(M, cols, cnt)
+    # Qd = (Φ Q_c Φᵀ + Q_c)Δt/2 (eq. 3.9) with Q_c diagonal: Φ P Φᵀ + Qd = Φ (P + Q_cΔt/2) Φᵀ + Q_cΔt/2
+    for i in range(n):
+        P[i, i] += 0.5 * dt * Qc[i, i]
+    _phi_times_into(A, M, cols, cnt, P)
+    _times_phi_t_into(P, A, M, cols, cnt)
+    for i in range(n):
+        P[i, i] += 0.5 * dt * Qc[i, i]
+    if phi_acc.shape[0] == n:
+        _phi_times_into(A, M, cols, cnt, phi_acc)
+        phi_acc[:, :] = A
     acc[:] = 0.0
 
 
@@ -119,7 +182,8 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
     row at every ``out_every``-th IMU sample (state, diag(P), the pos/vel/att 3×3 blocks of P);
     Φ accumulates into ``phi_acc`` (see :func:`_propagate_cov`)."""
     n = P.shape[0]
-    F, Qc = np.zeros((n, n)), np.zeros((n, n))
+    scratch = _cov_scratch(n)
+    work = np.empty(6)
     k = int(cur[C_K])
     n_samples = t.shape[0]
     while k < n_samples:
@@ -131,7 +195,7 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
             t_to = t_stop
         step = t_to - t_from
         if step > 0.0:
-            _advance(dtheta[k], dvel[k], step / dt_k, step, nav, prev, sens)
+            _advance(dtheta[k], dvel[k], step / dt_k, step, nav, prev, sens, work)
             acc[0:3] += prev[0:3]
             acc[3:6] += prev[3:6]
             cur[C_COV_DT] += step
@@ -141,14 +205,14 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
             break
         cur[C_FRAC] = 0.0
         if cur[C_COV_DT] >= cov_dt:
-            _propagate_cov(P, F, Qc, off, nav, acc, cur[C_COV_DT], proc, phi_acc)
+            _propagate_cov(P, scratch, off, nav, acc, cur[C_COV_DT], proc, phi_acc)
             cur[C_COV_DT] = 0.0
         if k % out_every == 0:
             row = int(cur[C_OUT])
             if row < out_t.shape[0]:
                 out_t[row] = t[k]
                 out_nav[row] = nav
-                for i in range(n):
+                for i in range(out_pdiag.shape[1]):  # width n, or 0 when no solution column takes it
                     out_pdiag[row, i] = P[i, i]
                 for b in range(3):  # pos, vel, att are the first three blocks (states.py)
                     for i in range(3):
@@ -160,5 +224,5 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
         k += 1
     cur[C_K] = k
     if cur[C_COV_DT] > 0.0:  # bring P to the stop time: a measurement update (or the end) follows
-        _propagate_cov(P, F, Qc, off, nav, acc, cur[C_COV_DT], proc, phi_acc)
+        _propagate_cov(P, scratch, off, nav, acc, cur[C_COV_DT], proc, phi_acc)
         cur[C_COV_DT] = 0.0

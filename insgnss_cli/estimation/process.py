@@ -54,7 +54,7 @@ from insgnss_cli.estimation.states import (
     MIS_ROW,
     StateLayout,
 )
-from insgnss_cli.nav.earth import GM, OMEGA_IE, gravity_ecef
+from insgnss_cli.nav.earth import GM, OMEGA_IE, gravity_ecef_xyz
 
 # Entries of the process-parameter vector used by the compiled code.
 (P_TAU_BA, P_TAU_BG, P_TAU_SA, P_TAU_SG, P_Q_VRW, P_Q_ARW, P_Q_BA, P_Q_BG, P_Q_SA, P_Q_SG, P_Q_CLK,
@@ -111,6 +111,21 @@ def _block_into(M: np.ndarray, r0: int, c0: int, B: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def _row_dot(C: np.ndarray, i: int, x: np.ndarray) -> float:
+    """(C x)_i for a 3×3 C."""
+    return C[i, 0] * x[0] + C[i, 1] * x[1] + C[i, 2] * x[2]
+
+
+@njit(cache=True)
+def _gravity_body(C_b_e: np.ndarray, r_e: np.ndarray) -> tuple[float, float, float]:
+    """g_b = Ĉ_b^eᵀ g_e(r_e): gravity in the body frame."""
+    gx, gy, gz = gravity_ecef_xyz(r_e[0], r_e[1], r_e[2])
+    return (C_b_e[0, 0] * gx + C_b_e[1, 0] * gy + C_b_e[2, 0] * gz,
+            C_b_e[0, 1] * gx + C_b_e[1, 1] * gy + C_b_e[2, 1] * gz,
+            C_b_e[0, 2] * gx + C_b_e[1, 2] * gy + C_b_e[2, 2] * gz)
+
+
+@njit(cache=True)
 def error_dynamics(F: np.ndarray, Qc: np.ndarray, off: np.ndarray, r_e: np.ndarray, C_b_e: np.ndarray,
                    f_b: np.ndarray, w_b: np.ndarray, p: np.ndarray) -> None:
     """Fill F and Q_c = G Q Gᵀ (n×n, zeroed here) for the state at (r_e, C_b_e) with specific force
@@ -119,12 +134,11 @@ def error_dynamics(F: np.ndarray, Qc: np.ndarray, off: np.ndarray, r_e: np.ndarr
     Qc[:, :] = 0.0
     ip, iv, ia = off[I_POS], off[I_VEL], off[I_ATT]
     r = np.sqrt(r_e[0] ** 2 + r_e[1] ** 2 + r_e[2] ** 2)
-    u = r_e / r
     k = GM / r**3
     for i in range(3):
         F[ip + i, iv + i] = 1.0
         for j in range(3):
-            F[iv + i, ip + j] = k * (3.0 * u[i] * u[j] - (1.0 if i == j else 0.0))
+            F[iv + i, ip + j] = k * (3.0 * (r_e[i] / r) * (r_e[j] / r) - (1.0 if i == j else 0.0))
     # − Ω_ie Ω_ie (centrifugal gradient): diag(ω², ω², 0)
     F[iv + 0, ip + 0] += OMEGA_IE**2
     F[iv + 1, ip + 1] += OMEGA_IE**2
@@ -133,7 +147,7 @@ def error_dynamics(F: np.ndarray, Qc: np.ndarray, off: np.ndarray, r_e: np.ndarr
     F[iv + 1, iv + 0] = -2.0 * OMEGA_IE
     F[ia + 0, ia + 1] = OMEGA_IE
     F[ia + 1, ia + 0] = -OMEGA_IE
-    f_e = C_b_e @ f_b
+    f_e = (_row_dot(C_b_e, 0, f_b), _row_dot(C_b_e, 1, f_b), _row_dot(C_b_e, 2, f_b))
     _skew_into(F, iv, ia, f_e, -1.0)  # −[f^e×] ψ
     _block_into(F, iv, off[I_BA], C_b_e)
     _block_into(F, ia, off[I_BG], C_b_e)
@@ -141,19 +155,18 @@ def error_dynamics(F: np.ndarray, Qc: np.ndarray, off: np.ndarray, r_e: np.ndarr
         _block_into(F, iv, off[I_BA_TON], C_b_e)
         _block_into(F, ia, off[I_BG_TON], C_b_e)
     if off[I_MA] >= 0:  # misalignment consider states: the manoeuvre part f + g_b, and ω
-        f_m = f_b + C_b_e.T @ gravity_ecef(r_e)
+        g_b = _gravity_body(C_b_e, r_e)
         for k in range(6):
             i, j = MIS_ROW[k], MIS_COL[k]
             for r in range(3):
-                F[iv + r, off[I_MA] + k] = C_b_e[r, i] * f_m[j]
+                F[iv + r, off[I_MA] + k] = C_b_e[r, i] * (f_b[j] + g_b[j])
                 F[ia + r, off[I_MG] + k] = C_b_e[r, i] * w_b[j]
     if off[I_SA] >= 0:  # estimated (27/29) or consider states (15/17)
-        f_s = f_b.copy()
-        if off[I_BA_TON] < 0:  # consider: diag(g_b)·sa is a constant bias that ba absorbs
-            f_s += C_b_e.T @ gravity_ecef(r_e)  # f − (−g_b): the manoeuvre part of f
+        # consider: diag(g_b)·sa is a constant bias that ba absorbs; f − (−g_b): the manoeuvre part of f
+        g_b = _gravity_body(C_b_e, r_e) if off[I_BA_TON] < 0 else (0.0, 0.0, 0.0)
         for i in range(3):
             for j in range(3):
-                F[iv + i, off[I_SA] + j] = C_b_e[i, j] * f_s[j]
+                F[iv + i, off[I_SA] + j] = C_b_e[i, j] * (f_b[j] + g_b[j])
                 F[ia + i, off[I_SG] + j] = C_b_e[i, j] * w_b[j]
     for i in range(3):
         F[off[I_BA] + i, off[I_BA] + i] = -1.0 / p[P_TAU_BA]
@@ -177,11 +190,43 @@ def error_dynamics(F: np.ndarray, Qc: np.ndarray, off: np.ndarray, r_e: np.ndarr
 
 
 @njit(cache=True)
+def nonzero_columns(M: np.ndarray, cols: np.ndarray, cnt: np.ndarray) -> None:
+    """Columns of the nonzeros of each row i of M into cols[i, :cnt[i]]."""
+    for i in range(M.shape[0]):
+        c = 0
+        for j in range(M.shape[1]):  # branch-free: write always, advance on a nonzero
+            cols[i, c] = j
+            c += M[i, j] != 0.0
+        cnt[i] = c
+
+
+@njit(cache=True)
+def transition_offset_into(M: np.ndarray, F: np.ndarray, dt: float, cols: np.ndarray, cnt: np.ndarray) -> None:
+    """M = Φ − I = FΔt + (FΔt)²/2 (eq. 3.7) into M (n×n); the product over the nonzeros of F
+    only (most of F is zero: :func:`error_dynamics`), which are left in ``cols``, ``cnt``
+    (:func:`nonzero_columns`, n×n and n integers)."""
+    n = F.shape[0]
+    nonzero_columns(F, cols, cnt)
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = F[i, j] * dt
+    for i in range(n):
+        for t in range(cnt[i]):
+            k = cols[i, t]
+            c = 0.5 * (F[i, k] * dt) * dt  # (FΔt)²/2 = Σ_k ½ F_ik Δt · F_kj Δt
+            for u in range(cnt[k]):
+                j = cols[k, u]
+                M[i, j] += c * F[k, j]
+
+
+@njit(cache=True)
 def discretize(F: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Φ = I + FΔt + (FΔt)²/2 (eq. 3.7) and Qd = (Φ Q_c Φᵀ + Q_c)Δt/2 (eq. 3.9, trapezoidal)."""
     n = F.shape[0]
-    Fdt = F * dt
-    Phi = np.eye(n) + Fdt + 0.5 * (Fdt @ Fdt)
+    Phi = np.empty((n, n))
+    transition_offset_into(Phi, F, dt, np.empty((n, n), np.int64), np.empty(n, np.int64))
+    for i in range(n):
+        Phi[i, i] += 1.0
     # Q_c is diagonal (error_dynamics fills only the diagonal): Φ Q_c Φᵀ = (Φ · diag q) Φᵀ
     q = np.diag(Qc).copy()
     Qd = 0.5 * dt * ((Phi * q) @ Phi.T + Qc)

@@ -13,6 +13,8 @@ Angles are radians, lengths metres.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -51,23 +53,42 @@ def geodetic_to_ecef(lat: np.ndarray | float, lon: np.ndarray | float, h: np.nda
 
 
 @njit(cache=True)
-def ecef_to_geodetic(r_e: np.ndarray) -> tuple:
-    """Geodetic (lat, lon, h) of ECEF ``r_e`` (..., 3).
+def _geodetic_sin_cos(x, y, z) -> tuple:
+    """sin lat, cos lat, the atan2 arguments of lat, the distance p from the axis and the height h
+    of ECEF (x, y, z) (floats or arrays alike): the iteration of :func:`ecef_to_geodetic`.
 
     Bowring's parametric-latitude formula, iterated three times from Bowring's start value; the
-    error is below 1e-9 m for heights from -10 km to beyond GNSS orbits. The height formula
+    error is below 1e-9 m for heights from -10 km to beyond GNSS orbits. The angles are carried as
+    their atan2 arguments (sin, cos of atan2(a, b) = (a, b) / sqrt(a^2 + b^2)), which is the same
+    iteration without trigonometric functions. The height formula
     ``h = p cos(lat) + z sin(lat) - a sqrt(1 - e^2 sin^2 lat)`` is well-conditioned at the poles.
     """
-    x, y, z = r_e[..., 0], r_e[..., 1], r_e[..., 2]
     p = np.sqrt(x * x + y * y)
-    beta = np.arctan2(z * A, p * B)  # reduced latitude, first guess
+    a, b = z * A, p * B  # reduced latitude beta = atan2(a, b), first guess
     for _ in range(3):
-        sb, cb = np.sin(beta), np.cos(beta)
-        lat = np.arctan2(z + EP2 * B * sb**3, p - E2 * A * cb**3)
-        beta = np.arctan2((1.0 - F) * np.sin(lat), np.cos(lat))
-    sl = np.sin(lat)
-    h = p * np.cos(lat) + z * sl - A * np.sqrt(1.0 - E2 * sl * sl)
-    return lat, np.arctan2(y, x), h
+        nb = np.sqrt(a * a + b * b)
+        sb, cb = a / nb, b / nb
+        num, den = z + EP2 * B * sb**3, p - E2 * A * cb**3  # lat = atan2(num, den)
+        a, b = (1.0 - F) * num, den  # beta = atan2((1 - f) sin lat, cos lat)
+    nl = np.sqrt(num * num + den * den)
+    sl, cl = num / nl, den / nl
+    h = p * cl + z * sl - A * np.sqrt(1.0 - E2 * sl * sl)
+    return sl, cl, num, den, p, h
+
+
+@njit(cache=True)
+def ecef_to_geodetic(r_e: np.ndarray) -> tuple:
+    """Geodetic (lat, lon, h) of ECEF ``r_e`` (..., 3) (the iteration: :func:`_geodetic_sin_cos`)."""
+    x, y, z = r_e[..., 0], r_e[..., 1], r_e[..., 2]
+    _, _, num, den, _, h = _geodetic_sin_cos(x, y, z)
+    return np.arctan2(num, den), np.arctan2(y, x), h
+
+
+@njit(cache=True)
+def normal_gravity_s2(sin2_lat, h):
+    """:func:`normal_gravity` of ``sin^2 lat`` (the formula; no trigonometric function)."""
+    g0 = GAMMA_E * (1.0 + K_SOMIGLIANA * sin2_lat) / np.sqrt(1.0 - E2 * sin2_lat)
+    return g0 * (1.0 - 2.0 / A * (1.0 + F + M_GRAV - 2.0 * F * sin2_lat) * h + 3.0 * h * h / (A * A))
 
 
 @njit(cache=True)
@@ -77,28 +98,35 @@ def normal_gravity(lat: np.ndarray | float, h: np.ndarray | float) -> np.ndarray
     Somigliana's closed formula on the ellipsoid with the second-order height correction of
     NIMA TR8350.2 eq. 4-3: ``g_h = g_0 (1 - 2/a (1 + f + m - 2 f sin^2 lat) h + 3 h^2 / a^2)``.
     """
-    s2 = np.sin(lat) ** 2
-    g0 = GAMMA_E * (1.0 + K_SOMIGLIANA * s2) / np.sqrt(1.0 - E2 * s2)
-    return g0 * (1.0 - 2.0 / A * (1.0 + F + M_GRAV - 2.0 * F * s2) * h + 3.0 * h * h / (A * A))
+    return normal_gravity_s2(np.sin(lat) ** 2, h)
+
+
+@njit(cache=True)
+def gravity_ecef_xyz(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """:func:`gravity_ecef` at the ECEF point (x, y, z), in scalars (the formula; for the hot loops).
+
+    Down along the ellipsoidal normal with magnitude :func:`normal_gravity`, plus the small
+    northward term of the plumb-line curvature, ``g_N = -8.08e-9 h sin(2 lat)`` m/s^2
+    (Groves 2013, eq. 2.140). sin, cos of lat and lon come without trigonometric functions:
+    lon = atan2(y, x) (0 on the axis).
+    """
+    sl, cl, _, _, p, h = _geodetic_sin_cos(x, y, z)
+    g_down = normal_gravity_s2(sl * sl, h)
+    g_north = -8.08e-9 * h * (2.0 * sl * cl)
+    so, co = (y / p, x / p) if p > 0.0 else (0.0, 1.0)
+    return (-g_down * cl * co - g_north * sl * co, -g_down * cl * so - g_north * sl * so,
+            -g_down * sl + g_north * cl)
 
 
 @njit(cache=True)
 def gravity_ecef(r_e: np.ndarray) -> np.ndarray:
-    """Normal gravity vector ``g_e`` (gravitation + centrifugal) in ECEF at ``r_e`` (..., 3).
-
-    Down along the ellipsoidal normal with magnitude :func:`normal_gravity`, plus the small
-    northward term of the plumb-line curvature, ``g_N = -8.08e-9 h sin(2 lat)`` m/s^2
-    (Groves 2013, eq. 2.140). This is the ``gamma^e`` of thesis eqs. 2.23 and 2.34.
-    """
-    lat, lon, h = ecef_to_geodetic(r_e)
-    g_down = normal_gravity(lat, h)
-    g_north = -8.08e-9 * h * np.sin(2.0 * lat)
-    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-    out = np.empty_like(r_e)
-    out[..., 0] = -g_down * cl * co - g_north * sl * co
-    out[..., 1] = -g_down * cl * so - g_north * sl * so
-    out[..., 2] = -g_down * sl + g_north * cl
-    return out
+    """Normal gravity vector ``g_e`` (gravitation + centrifugal) in ECEF at ``r_e`` (..., 3)
+    (:func:`gravity_ecef_xyz` per point). This is the ``gamma^e`` of thesis eqs. 2.23 and 2.34."""
+    r = np.ascontiguousarray(r_e).reshape(-1, 3)
+    out = np.empty(r.shape)
+    for i in range(r.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = gravity_ecef_xyz(r[i, 0], r[i, 1], r[i, 2])
+    return out.reshape(r_e.shape)
 
 
 @njit(cache=True)
@@ -113,15 +141,17 @@ def gravitation_ecef(r_e: np.ndarray) -> np.ndarray:
 
 def C_e_l(lat: np.ndarray | float, lon: np.ndarray | float) -> np.ndarray:
     """Rotation ECEF -> local level ENU, (..., 3, 3); rows are the E, N, U axes in ECEF (eq. 2.18)."""
-    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-    sl, cl, so, co = np.broadcast_arrays(sl, cl, so, co)
-    zero = np.zeros_like(sl)
-    rows = (
-        np.stack([-so, co, zero], axis=-1),
-        np.stack([-sl * co, -sl * so, cl], axis=-1),
-        np.stack([cl * co, cl * so, sl], axis=-1),
-    )
-    return np.stack(rows, axis=-2)
+    if isinstance(lat, float) and isinstance(lon, float):  # one position (per-epoch calls): scalar math
+        sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+        shape: tuple[int, ...] = ()
+    else:
+        sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+        shape = np.broadcast_shapes(np.shape(sl), np.shape(so))
+    C = np.empty(shape + (3, 3), dtype=np.result_type(sl, so))
+    C[..., 0, 0], C[..., 0, 1], C[..., 0, 2] = -so, co, 0.0
+    C[..., 1, 0], C[..., 1, 1], C[..., 1, 2] = -sl * co, -sl * so, cl
+    C[..., 2, 0], C[..., 2, 1], C[..., 2, 2] = cl * co, cl * so, sl
+    return C
 
 
 def C_e_n(lat: np.ndarray | float, lon: np.ndarray | float) -> np.ndarray:

@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from insgnss_cli.nav.earth import OMEGA_IE, OMEGA_IE_E, C_e_l, ecef_to_geodetic, gravity_ecef
+from insgnss_cli.nav.earth import OMEGA_IE, OMEGA_IE_E, C_e_l, ecef_to_geodetic, gravity_ecef, gravity_ecef_xyz
 from insgnss_cli.nav.frames import (
     C_b_l_to_euler,
     cross,
@@ -65,6 +65,19 @@ def _sculling(dtheta_p: np.ndarray, dvel_p: np.ndarray, dtheta: np.ndarray, dvel
 
 
 @njit(cache=True)
+def _cos_sinc(x: float) -> tuple[float, float]:
+    """cos x and sin(x)/x. For |x| ≤ 0.1 (half-angles of a sample's rotation, and of the Earth's)
+    their Taylor series, whose first omitted terms (x¹²/12!, x¹⁰/11! < 3e-18) lie below the
+    double-precision rounding: the same values as the library functions, for a fraction of the cost."""
+    if abs(x) > 0.1:
+        return np.cos(x), np.sin(x) / x
+    x2 = x * x  # Horner in x², coefficients ±1/(2k)! and ±1/(2k+1)!
+    c = 1.0 + x2 * (-1.0 / 2.0 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0 - x2 / 3628800.0))))
+    s = 1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362880.0))))
+    return c, s
+
+
+@njit(cache=True)
 def strapdown_step(
     r_e: np.ndarray,
     v_e: np.ndarray,
@@ -94,14 +107,16 @@ def strapdown_into(r_e, v_e, q_b_e, dtheta_p, dvel_p, dtheta, dvel, dt: float, o
     py = dtheta[1] + (dtheta_p[2] * dtheta[0] - dtheta_p[0] * dtheta[2]) / 12.0
     pz = dtheta[2] + (dtheta_p[0] * dtheta[1] - dtheta_p[1] * dtheta[0]) / 12.0
     ang = np.sqrt(px * px + py * py + pz * pz)
-    k = 0.5 * np.sinc(ang / (2.0 * np.pi))
-    bw, bx, by, bz = np.cos(0.5 * ang), k * px, k * py, k * pz
+    c_half, sinc_half = _cos_sinc(0.5 * ang)  # q(phi) = (cos(|phi|/2), sin(|phi|/2) phi / |phi|)
+    k = 0.5 * sinc_half
+    bw, bx, by, bz = c_half, k * px, k * py, k * pz
     qw, qx, qy, qz = q_b_e[0], q_b_e[1], q_b_e[2], q_b_e[3]
     tw = qw * bw - qx * bx - qy * by - qz * bz  # q_b_e ⊗ q_body
     tx = qw * bx + qx * bw + qy * bz - qz * by
     ty = qw * by - qx * bz + qy * bw + qz * bx
     tz = qw * bz + qx * by - qy * bx + qz * bw
-    zw, zz = np.cos(0.5 * abs(w)), -w * 0.5 * np.sinc(abs(w) / (2.0 * np.pi))  # q(−zeta)
+    c_half, sinc_half = _cos_sinc(0.5 * w)
+    zw, zz = c_half, -w * 0.5 * sinc_half  # q(−zeta)
     nw, nx, ny, nz = zw * tw - zz * tz, zw * tx - zz * ty, zw * ty + zz * tx, zw * tz + zz * tw
     # sculling (eq. 2.35): s = dv + dθ × dv / 2 + (dθ_p × dv + dv_p × dθ) / 12, in the start body frame
     sx = dvel[0] + 0.5 * (dtheta[1] * dvel[2] - dtheta[2] * dvel[1]) + (
@@ -116,14 +131,12 @@ def strapdown_into(r_e, v_e, q_b_e, dtheta_p, dvel_p, dtheta, dvel, dt: float, o
     ey = sy + qw * t2 + (qz * t1 - qx * t3)
     ez = sz + qw * t3 + (qx * t2 - qy * t1)
     fx, fy, fz = ex + 0.5 * w * ey, ey - 0.5 * w * ex, ez  # − zeta × dv / 2 (eq. 2.35)
-    mid = np.empty(3)
-    for i in range(3):
-        mid[i] = r_e[i] + 0.5 * dt * v_e[i]
-    g = gravity_ecef(mid)
+    # gravity at the mid-interval position (eq. 2.34)
+    gx, gy, gz = gravity_ecef_xyz(r_e[0] + 0.5 * dt * v_e[0], r_e[1] + 0.5 * dt * v_e[1], r_e[2] + 0.5 * dt * v_e[2])
     # rhs = v − zeta × v + dv_f + g dt (eqs. 2.33, 2.34, 2.36, trapezoidal Coriolis); (I + [zeta×]) v+ = rhs
-    yx = v_e[0] + w * v_e[1] + fx + g[0] * dt
-    yy = v_e[1] - w * v_e[0] + fy + g[1] * dt
-    yz = v_e[2] + fz + g[2] * dt
+    yx = v_e[0] + w * v_e[1] + fx + gx * dt
+    yy = v_e[1] - w * v_e[0] + fy + gy * dt
+    yz = v_e[2] + fz + gz * dt
     d = 1.0 + w * w
     vx, vy, vz = (yx + w * yy) / d, (yy - w * yx) / d, yz  # (y − a × y + (a·y) a) / (1 + |a|²)
     norm = np.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
