@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cache
 
@@ -73,6 +74,23 @@ class Innovation:
                           None if self.H is None else self.H[rows], None if self.Pxz is None else self.Pxz[:, rows])
 
 
+@njit(cache=True)
+def _solve_lower(L: np.ndarray, B: np.ndarray, transposed: bool = False) -> np.ndarray:
+    """L⁻¹ B, or L⁻ᵀ B when ``transposed``, for a Cholesky factor L (m, m; lower, positive
+    diagonal) and B (m, k): forward or back substitution, no second factorization."""
+    m = L.shape[0]
+    X = np.empty((m, B.shape[1]))
+    for step in range(m):
+        i = m - 1 - step if transposed else step
+        row = B[i].copy()
+        for k in range(i + 1, m) if transposed else range(i):
+            lik = L[k, i] if transposed else L[i, k]
+            for j in range(row.size):
+                row[j] -= lik * X[k, j]
+        X[i] = row / L[i, i]
+    return X
+
+
 def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,
                  consider: np.ndarray | None = None) -> UpdateResult:
     """Kalman update (eqs 3.10–3.12; UKF eqs 3.37–3.40): gate on zᵀS⁻¹z, then P in place.
@@ -86,18 +104,20 @@ def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,
         L = np.linalg.cholesky(S)
     except np.linalg.LinAlgError:
         return UpdateResult(np.zeros(P.shape[0]), False, float("inf"), S)
-    w = np.linalg.solve(L, inn.z)
+    # one solve with L for the NIS and the gain: L⁻¹ [z | H P] (EKF) or L⁻¹ [z | Pxzᵀ] (UKF)
+    W = _solve_lower(L, np.column_stack((inn.z, inn.H @ P if inn.H is not None else inn.Pxz.T)))
+    w = W[:, 0]
     nis = float(w @ w)
     if gate is not None and nis > gate:
         return UpdateResult(np.zeros(P.shape[0]), False, nis, S)
     if inn.H is not None:
-        K = np.linalg.solve(L.T, np.linalg.solve(L, inn.H @ P)).T  # K = P Hᵀ S⁻¹
+        K = _solve_lower(L, W[:, 1:], transposed=True).T  # K = P Hᵀ S⁻¹
         if consider is not None:
             K[consider] = 0.0
         A = np.eye(P.shape[0]) - K @ inn.H
         P[:, :] = A @ P @ A.T + K @ inn.R @ K.T  # Joseph form (valid for any K)
     else:
-        K = -np.linalg.solve(L.T, np.linalg.solve(L, inn.Pxz.T)).T  # K = −Pxz S⁻¹
+        K = -_solve_lower(L, W[:, 1:], transposed=True).T  # K = −Pxz S⁻¹
         if consider is not None:
             K[consider] = 0.0
         KP = K @ inn.Pxz.T  # = −K S Kᵀ for the unmodified gain: P − K S Kᵀ
@@ -189,13 +209,13 @@ def error_between(nav: np.ndarray, sens: np.ndarray, nav_true: np.ndarray, sens_
 
 def check_health(P: np.ndarray, nav: np.ndarray, layout: StateLayout, t_rel: float, max_pos_sigma_m: float) -> None:
     """Stop with one line naming the epoch and block when the filter has diverged."""
-    d = np.diag(P)
-    bad = np.flatnonzero(~np.isfinite(d) | (d < 0))
-    if bad.size:
+    d = P.diagonal()
+    if not (d.min() >= 0.0 and d.max() < math.inf):  # some variance negative, infinite or NaN
+        bad = np.flatnonzero(~np.isfinite(d) | (d < 0))
         raise FilterDivergence(f"covariance lost positive definiteness in block {layout.block_of(int(bad[0]))}",
                                f"t = {t_rel:.3f} s")
-    if not np.all(np.isfinite(nav)):
+    if not np.isfinite(nav).all():
         raise FilterDivergence("navigation state is not finite (NaN)", f"t = {t_rel:.3f} s")
-    sig = np.sqrt(d[layout["pos"]]).max()
+    sig = math.sqrt(d[layout["pos"]].max())
     if sig > max_pos_sigma_m:
         raise FilterDivergence(f"position σ ran away to {sig:.3g} m (block pos)", f"t = {t_rel:.3f} s")

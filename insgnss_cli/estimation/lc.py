@@ -29,6 +29,9 @@ from insgnss_cli.estimation.states import PAR_DT, PAR_LEVER, SENS_PARAMS, StateL
 from insgnss_cli.nav.earth import OMEGA_IE_E, C_e_l, gravity_ecef
 from insgnss_cli.nav.frames import cross, quat_to_dcm, skew
 
+I3 = np.eye(3)
+OMEGA_IE_SKEW = skew(OMEGA_IE_E)  # [Ω_ie×]: Ω_ie x = ω_ie × x
+
 
 @dataclass(frozen=True)
 class LcMeasurement:
@@ -45,7 +48,7 @@ class LcMeasurement:
 def enu_cov_to_ecef(lat: float, lon: float, sigma_enu: np.ndarray) -> np.ndarray:
     """diag(σ_E², σ_N², σ_U²) in ENU → ECEF covariance Cᵀ D C with C = C_e_l."""
     C = C_e_l(lat, lon)
-    return C.T @ np.diag(np.asarray(sigma_enu, float) ** 2) @ C
+    return (C.T * np.asarray(sigma_enu, float) ** 2) @ C  # Cᵀ D: column k of Cᵀ scaled by σ_k²
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,11 @@ class Antenna:
     f_acc: np.ndarray | None = None  # f̂ + ω̂×(ω̂×l), body (with a time offset only)
 
 
+def _rotate(C: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """C x over the last axes: one DCM (3, 3) or one per state (M, 3, 3), one vector (3,) or one per state."""
+    return (C @ x[..., None])[..., 0]
+
+
 def antenna_parameters(sens: np.ndarray | None, lever_b: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """(lever arm, time offset τ̂ or None) of one state's or many states' parameter vector: the
     configured lever arm plus the estimated correction (states.PAR_LEVER, PAR_DT; zeros when a
@@ -82,10 +90,10 @@ def antenna(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, tau: 
     specific force ``f_ib_b`` both are moved back by τ (module docstring)."""
     C = quat_to_dcm(navs[..., 6:10])
     lever_b = np.asarray(lever_b, dtype=float)
-    Cl = np.einsum("...ij,...j->...i", C, lever_b)
-    wl = cross(np.broadcast_to(omega_ib_b, lever_b.shape), lever_b)
-    a = np.einsum("...ij,...j->...i", C, wl)
-    om = np.broadcast_to(OMEGA_IE_E, Cl.shape)
+    Cl = _rotate(C, lever_b)
+    wl = cross(omega_ib_b, lever_b)
+    a = _rotate(C, wl)
+    om = OMEGA_IE_E
     v = navs[..., 3:6] + a - cross(om, Cl)
     r = navs[..., 0:3] + Cl
     if tau is None:
@@ -93,8 +101,8 @@ def antenna(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, tau: 
     if f_ib_b is None:
         raise ValueError("a time offset needs the specific force")
     v_ins = navs[..., 3:6]
-    f_acc = f_ib_b + cross(np.broadcast_to(omega_ib_b, wl.shape), wl)
-    acc = (np.einsum("...ij,...j->...i", C, f_acc) + gravity_ecef(navs[..., 0:3]) - 2.0 * cross(om, v_ins)
+    f_acc = f_ib_b + cross(omega_ib_b, wl)
+    acc = (_rotate(C, f_acc) + gravity_ecef(navs[..., 0:3]) - 2.0 * cross(om, v_ins)
            - 2.0 * cross(om, a) + cross(om, cross(om, Cl)))
     tau = np.asarray(tau, dtype=float)
     return Antenna(r - v * tau[..., None], v - acc * tau[..., None], C, Cl, a, lever_b, v, acc, tau, f_acc)
@@ -104,31 +112,32 @@ def antenna_jacobians(ant: Antenna, omega_ib_b: np.ndarray, lever_b: np.ndarray,
                       layout: StateLayout) -> tuple[np.ndarray, np.ndarray]:
     """∂r̂_a/∂δx and ∂v̂_a/∂δx (3 × n) of one state (see the module docstring). ``lever_b``: the
     lever arm used (configured + estimated)."""
+    Om, Cl_x, l_x = OMEGA_IE_SKEW, skew(ant.Cl), skew(lever_b)
     H_pos = np.zeros((3, layout.n))
-    H_pos[:, layout["pos"]] = np.eye(3)
-    H_pos[:, layout["att"]] = -skew(ant.Cl)
+    H_pos[:, layout["pos"]] = I3
+    H_pos[:, layout["att"]] = -Cl_x
     H_vel = np.zeros((3, layout.n))
-    H_vel[:, layout["vel"]] = np.eye(3)
-    H_vel[:, layout["att"]] = -skew(ant.a) + skew(OMEGA_IE_E) @ skew(ant.Cl)
-    gyro = -ant.C @ skew(lever_b)
+    H_vel[:, layout["vel"]] = I3
+    H_vel[:, layout["att"]] = -skew(ant.a) + Om @ Cl_x
+    gyro = -ant.C @ l_x
     H_vel[:, layout["bg"]] = gyro
     if "bg_ton" in layout:
         H_vel[:, layout["bg_ton"]] = gyro
     if "sg" in layout:
-        H_vel[:, layout["sg"]] = gyro @ np.diag(omega_ib_b)
+        H_vel[:, layout["sg"]] = gyro * omega_ib_b  # gyro @ diag(ω̂)
     if "lever" in layout:  # l = configured + l̂: ∂r_a/∂l̂ = Ĉ, ∂v_a/∂l̂ = Ĉ[ω×] − Ω_ie Ĉ
         H_pos[:, layout["lever"]] = ant.C
-        H_vel[:, layout["lever"]] = ant.C @ skew(omega_ib_b) - skew(OMEGA_IE_E) @ ant.C
+        H_vel[:, layout["lever"]] = ant.C @ skew(omega_ib_b) - Om @ ant.C
     if ant.acc is not None:  # the time-offset shift r_a − v_a τ̂, v_a − a_a τ̂ (module docstring)
         tau = float(ant.tau)
         if tau != 0.0:  # its dependence on the other states, scaled by τ̂ (attitude: τ̂[(Ĉ f_acc)×])
-            W, Om = skew(omega_ib_b), skew(OMEGA_IE_E)
+            W = skew(omega_ib_b)
             J_acc = np.zeros((3, layout.n))
             J_acc[:, layout["vel"]] = -2.0 * Om
             J_acc[:, layout["att"]] = -skew(ant.C @ ant.f_acc)
             lev = np.asarray(lever_b, dtype=float)
             # ∂/∂ω of Ĉ(ω×(ω×l)) − 2Ω_ie Ĉ(ω×l): Ĉ(−[(ω×l)×] − [ω×][l×]) + 2Ω_ie Ĉ[l×]
-            J_w = ant.C @ (-skew(cross(omega_ib_b, lev)) - W @ skew(lev)) + 2.0 * Om @ ant.C @ skew(lev)
+            J_w = ant.C @ (-skew(cross(omega_ib_b, lev)) - W @ l_x) + 2.0 * Om @ ant.C @ l_x
             for block, J in (("ba", ant.C), ("ba_ton", ant.C), ("bg", J_w), ("bg_ton", J_w)):
                 if block in layout:
                     J_acc[:, layout[block]] = J

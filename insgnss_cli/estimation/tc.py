@@ -101,33 +101,27 @@ def _predict(navs: np.ndarray, omega_ib_b: np.ndarray, clocks: np.ndarray, lever
     """ρ̂ and ρ̂̇ (eqs 4.19–4.20) of every satellite for every candidate state, vectorized.
     ``clocks`` (M, 2 + K): c·dt_r, c·ḋt_r and the K inter-system biases; ``senss`` (M, ·): the
     candidates' estimated lever arm and time offset (states.py), ``f_ib_b`` the specific force."""
-    m, n = len(navs), len(ep.prn)
+    m = len(navs)
     clocks = np.asarray(clocks, dtype=float).reshape(m, -1)
     lever, tau = antenna_parameters(senss, lever_b)
     ant = antenna(navs, omega_ib_b, lever, tau, f_ib_b)
-    r_a, v_a = ant.r_e, ant.v_e
-    sat = SatState(np.tile(ep.sat.r_e, (m, 1)), np.tile(ep.sat.v_e, (m, 1)), np.tile(ep.sat.clock_bias_s, m),
-                   np.tile(ep.sat.clock_drift_s_s, m))
-    r_rx = np.repeat(r_a, n, axis=0)
-    geo = signal_geometry(np.tile(ep.t_tx, m), sat, np.tile(ep.system, m), r_rx)
-    lat, lon, h = ecef_to_geodetic(r_a)
-    el, az = corr.elevation_azimuth(r_rx, geo.r_sat_e)
-    rep = np.repeat(np.arange(m), n)
-    iono = corr.klobuchar_delay(lat[rep], lon[rep], el, az, np.full(m * n, ep.t_tag), s.iono_alpha, s.iono_beta)
+    # candidates along axis 0 (M, 1, ·), satellites along axis 1 (N): every array below is (M, N)
+    r_rx, v_rx = ant.r_e[:, None, :], ant.v_e[:, None, :]
+    geo = signal_geometry(ep.t_tx, ep.sat, ep.system, r_rx)
+    lat, lon, h = (x[:, None] for x in ecef_to_geodetic(ant.r_e))  # once per candidate
+    el, az = corr.elevation_azimuth(r_rx, geo.r_sat_e, (lat, lon))
+    iono = corr.klobuchar_delay(lat, lon, el, az, ep.t_tag, s.iono_alpha, s.iono_beta)
     if ep.iono_scale is not None:
-        iono = iono * np.tile(ep.iono_scale, m)
-    tropo = corr.tropo_delay(lat[rep], h[rep], el)
-    bias = clocks[rep, 0]
+        iono = iono * ep.iono_scale
+    tropo = corr.tropo_delay(lat, h, el)
+    bias = clocks[:, 0:1]
     if ep.isb is not None and clocks.shape[1] > 2 and np.any(ep.isb >= 0):
-        col = np.tile(ep.isb, m)
-        bias = bias + np.where(col >= 0, clocks[rep, 2 + np.maximum(col, 0)], 0.0)
+        bias = bias + np.where(ep.isb >= 0, clocks[:, 2 + np.maximum(ep.isb, 0)], 0.0)
     psr = geo.rho + bias - C_LIGHT * geo.clock_bias_s + iono + tropo
-    va = np.repeat(v_a, n, axis=0)
-    rho_dot, d_dv = range_rate(geo.r_sat_e, geo.v_sat_e, r_rx, va, geo.omega_e)
-    rate = rho_dot + clocks[rep, 1] - C_LIGHT * geo.clock_drift_s_s
-    rate = np.where(np.isfinite(np.tile(ep.range_rate, m)), rate, np.nan)
-    return _Predicted(psr.reshape(m, n), rate.reshape(m, n), el.reshape(m, n), geo.los_e.reshape(m, n, 3),
-                      d_dv.reshape(m, n, 3), ant)
+    rho_dot, d_dv = range_rate(geo.r_sat_e, geo.v_sat_e, r_rx, v_rx, geo.omega_e)
+    rate = rho_dot + clocks[:, 1:2] - C_LIGHT * geo.clock_drift_s_s
+    rate = np.where(np.isfinite(ep.range_rate), rate, np.nan)
+    return _Predicted(psr, rate, el, geo.los_e, d_dv, ant)
 
 
 def _rows(pred: _Predicted, ep: TcEpoch, s: TcSettings) -> tuple[np.ndarray, np.ndarray]:

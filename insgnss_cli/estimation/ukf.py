@@ -108,7 +108,9 @@ class SigmaPoints:
                 self.w = ukf_weights(n, s * self.base.alpha, self.base.beta, self.base.kappa)
                 L = s * L
                 self.narrowed += 1
-        return np.vstack([np.zeros(n), L.T, -L.T])  # eq. 3.24
+        X = np.empty((2 * n + 1, n))  # eq. 3.24: 0, then the columns of L, then their negatives
+        X[0], X[1 : n + 1], X[n + 1 :] = 0.0, L.T, -L.T
+        return X
 
     def mean_cov(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         mean = self.w.wm @ e
@@ -119,8 +121,7 @@ class SigmaPoints:
 def candidates(nav: np.ndarray, sens: np.ndarray, clock: np.ndarray, X: np.ndarray,
                layout: StateLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Full-state candidates x_i = feedback(x̂, X_i) for every sigma-point error row of X."""
-    navs, senss = np.tile(nav, (len(X), 1)), np.tile(sens, (len(X), 1))
-    clocks = np.tile(clock, (len(X), 1))
+    navs, senss, clocks = (np.repeat(x[None, :], len(X), axis=0) for x in (nav, sens, clock))
     _candidates_into(navs, senss, clocks, X, layout.offsets())
     return navs, senss, clocks
 

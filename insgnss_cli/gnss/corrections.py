@@ -63,15 +63,28 @@ def el_az_one(lat: float, lon: float, dx: float, dy: float, dz: float) -> tuple[
     return el, az + 2.0 * np.pi if az < 0.0 else az
 
 
-def elevation_azimuth(r_rx_e: np.ndarray, r_sat_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Elevation and azimuth (rad) of satellites (N, 3) seen from receiver ECEF position(s)."""
+def elevation_azimuth(r_rx_e: np.ndarray, r_sat_e: np.ndarray,
+                      lat_lon: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Elevation and azimuth (rad) of satellites (N, 3) seen from receiver ECEF position(s): (3,),
+    one per satellite (N, 3), or M receivers at once (M, 1, 3) giving (M, N). ``lat_lon``: the
+    receivers' geodetic latitude and longitude (shape ``r_rx_e[..., 0]``) when already known."""
     r_sat = np.asarray(r_sat_e, dtype=float)
-    r_rx = np.ascontiguousarray(np.broadcast_to(np.asarray(r_rx_e, dtype=float), r_sat.shape))
-    lat, lon, _ = ecef_to_geodetic(r_rx)
-    d = r_sat - r_rx
-    east, north, up = (np.einsum("...ij,...j->...i", C_e_l(lat, lon), d)[..., k] for k in range(3))
+    r_rx = np.asarray(r_rx_e, dtype=float)
+    if lat_lon is None:
+        lat, lon, _ = ecef_to_geodetic(np.ascontiguousarray(r_rx.reshape(-1, 3)))
+        lat_lon = lat.reshape(r_rx.shape[:-1]), lon.reshape(r_rx.shape[:-1])
+    enu = (C_e_l(*lat_lon) @ (r_sat - r_rx)[..., None])[..., 0]  # eq. 2.18: d_l = C_e_l d_e
+    east, north, up = enu[..., 0], enu[..., 1], enu[..., 2]
     el = np.arctan2(up, np.hypot(east, north))
     return el, np.mod(np.arctan2(east, north), 2.0 * np.pi)
+
+
+def _flat_rows(*values: np.ndarray | float) -> tuple[list[np.ndarray], tuple[int, ...]]:
+    """Broadcastable inputs as flat contiguous float rows for the compiled row loops, and their
+    common shape (inputs already of that shape are not broadcast again)."""
+    arrs = [np.asarray(v, dtype=float) for v in values]
+    shape = np.broadcast_shapes(*(a.shape for a in arrs))
+    return [np.ascontiguousarray(a if a.shape == shape else np.broadcast_to(a, shape)).ravel() for a in arrs], shape
 
 
 # ---------------------------------------------------------------------------------------------
@@ -117,9 +130,8 @@ def klobuchar_delay(
     ``alpha``/``beta`` default to :data:`KLOBUCHAR_DEFAULT_ALPHA`/``BETA``."""
     a = np.asarray(KLOBUCHAR_DEFAULT_ALPHA if alpha is None else alpha, dtype=float)
     b = np.asarray(KLOBUCHAR_DEFAULT_BETA if beta is None else beta, dtype=float)
-    arrs = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (lat, lon, el, az, t_gps)))
-    flat = [np.ascontiguousarray(v.ravel()) for v in arrs]
-    return _klobuchar_rows(*flat, a, b).reshape(arrs[0].shape)
+    flat, shape = _flat_rows(lat, lon, el, az, t_gps)
+    return _klobuchar_rows(*flat, a, b).reshape(shape)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -174,9 +186,8 @@ def tropo_delay(
     lat: np.ndarray, h: np.ndarray, el: np.ndarray, rel_humidity: float = STANDARD_REL_HUMIDITY
 ) -> np.ndarray:
     """Saastamoinen slant delay (m) with standard-atmosphere meteorology and DO-229 mapping."""
-    arrs = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (lat, h, el)))
-    flat = [np.ascontiguousarray(v.ravel()) for v in arrs]
-    return _tropo_rows(*flat, float(rel_humidity)).reshape(arrs[0].shape)
+    flat, shape = _flat_rows(lat, h, el)
+    return _tropo_rows(*flat, float(rel_humidity)).reshape(shape)
 
 
 def saastamoinen_zenith(

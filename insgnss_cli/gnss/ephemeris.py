@@ -399,7 +399,8 @@ def sat_clock(
 def sagnac_rotate(r_sat_e: np.ndarray, r_rx_e: np.ndarray, omega_e: np.ndarray, n_iter: int = 3):
     """Vectorized Earth-rotation correction: the satellite position r_sat (ECEF at transmit time)
     rotated into the ECEF frame of reception, R3(ω_e τ) r_sat with τ = ρ/c. Each pass shrinks the
-    error by ω_e|r_s|/c ≈ 6e-6, so 3 passes are exact to float64. Returns (r_rot, theta, rho)."""
+    error by ω_e|r_s|/c ≈ 6e-6, so 3 passes are exact to float64. The arrays broadcast against
+    each other (e.g. satellites (N, 3) and receivers (M, 1, 3): (M, N)). Returns (r_rot, theta, rho)."""
     r_sat = np.asarray(r_sat_e, dtype=float)
     r_rx = np.asarray(r_rx_e, dtype=float)
     x, y, z = r_sat[..., 0], r_sat[..., 1], r_sat[..., 2]
@@ -410,19 +411,24 @@ def sagnac_rotate(r_sat_e: np.ndarray, r_rx_e: np.ndarray, omega_e: np.ndarray, 
         c, s = np.cos(theta), np.sin(theta)
         xr, yr = c * x + s * y, -s * x + c * y
         rho = np.sqrt((xr - r_rx[..., 0]) ** 2 + (yr - r_rx[..., 1]) ** 2 + dz**2)
-    return np.stack((xr, yr, z), axis=-1), theta, rho
+    r_rot = np.empty(rho.shape + (3,))
+    r_rot[..., 0], r_rot[..., 1], r_rot[..., 2] = xr, yr, z
+    return r_rot, theta, rho
 
 
 def signal_geometry(t_tx: np.ndarray, sat: SatState, system: np.ndarray, r_rx_e: np.ndarray) -> Geometry:
     """Range and line of sight from receiver position(s) ``r_rx_e`` ((3,) or (N, 3)) to satellites
-    whose state ``sat`` is given at their transmit times, with the Earth-rotation correction."""
+    whose state ``sat`` is given at their transmit times, with the Earth-rotation correction.
+    Receivers (M, 1, 3) give the geometry of M candidate positions at once ((M, N) rows; the
+    satellite times, clocks and Earth rates stay (N,))."""
     omega_e = earth_rate_for(system)
-    r_rx = np.broadcast_to(np.asarray(r_rx_e, dtype=float), sat.r_e.shape)
+    r_rx = np.asarray(r_rx_e, dtype=float)
     r_rot, theta, rho = sagnac_rotate(sat.r_e, r_rx, omega_e)
     c, s = np.cos(theta), np.sin(theta)
     v = np.asarray(sat.v_e, dtype=float)
-    v_rot = np.stack((c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]), axis=-1)
-    los = (r_rot - r_rx) / rho[:, None]
+    v_rot = np.empty(r_rot.shape)
+    v_rot[..., 0], v_rot[..., 1], v_rot[..., 2] = c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]
+    los = (r_rot - r_rx) / rho[..., None]
     t_tx = np.asarray(t_tx, float)
     return Geometry(t_tx, r_rot, v_rot, sat.clock_bias_s, sat.clock_drift_s_s, rho, los, omega_e)
 
@@ -452,7 +458,9 @@ def range_rate(
     om = np.asarray(omega_e, dtype=float)
     d = s - r
     e = d / np.linalg.norm(d, axis=-1, keepdims=True)
-    w = v + np.stack((-om * s[..., 1], om * s[..., 0], np.zeros_like(s[..., 2])), axis=-1)
+    w = np.array(np.broadcast_to(v, np.broadcast_shapes(v.shape, s.shape)))  # W = V + ω_e ẑ × S
+    w[..., 0] -= om * s[..., 1]
+    w[..., 1] += om * s[..., 0]
     scale = 1.0 + np.sum(e * w, axis=-1) / C_LIGHT
     rate = np.sum(e * (v - vr), axis=-1) / scale
     return rate, -e / scale[..., None]
