@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,10 +16,9 @@ from insgnss_cli.errors import InputError
 from insgnss_cli.estimation.loop import LoopOutput
 from insgnss_cli.evaluate.health import assess
 from insgnss_cli.evaluate.metrics import errors_vs_reference, outage_drift, visibility_windows_report
-from insgnss_cli.evaluate.report import build_report, to_json_safe, write_report
-from insgnss_cli.rundir import run_folder
+from insgnss_cli.evaluate.report import build_report, complete_report, to_json_safe, write_report
 from insgnss_cli.schema import SYSTEM_NAMES, make_group
-from insgnss_cli.store import Trial, atomic_path, write_groups
+from insgnss_cli.store import Trial, write_groups
 from insgnss_cli.timing import process_uptime_s
 
 
@@ -30,29 +30,43 @@ class Results:
     files: list[Path] = field(default_factory=list)
 
 
-def write_solution(path: Path, solution: dict, innovations: dict, config_text: str, attrs: dict,
-                   forward: dict | None = None) -> None:
-    """solution.h5: group ``solution`` (the smoothed solution when ``forward`` is given, else the
-    forward one), group ``forward`` (the forward run, only when smoothed), the innovations, the
-    config; root attribute ``smoothed`` says which."""
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["kind"] = "solution"
-        f.attrs["created_by"] = f"insgnss {__version__}"
-        f.attrs["config"] = config_text
-        f.attrs["smoothed"] = forward is not None
+class SolutionFile:
+    """solution.h5 written as the run goes: group ``solution`` (the smoothed solution when there is
+    one, else the forward one), group ``forward`` (the forward run, only when smoothed), the
+    innovations, the config; root attribute ``smoothed`` says which. Each solution is written
+    when it is ready, so that the run holds one at a time (memory)."""
+
+    def __init__(self, path: Path, config_text: str, attrs: dict, smoothed: bool) -> None:
+        self.path = Path(path)
+        self.f = h5py.File(self.path, "w")
+        self.f.attrs["kind"] = "solution"
+        self.f.attrs["created_by"] = f"insgnss {__version__}"
+        self.f.attrs["config"] = config_text
+        self.f.attrs["smoothed"] = smoothed
         for k, v in attrs.items():
-            f.attrs[k] = json.dumps(v, default=str) if isinstance(v, (dict, list)) else v
-        groups = {"solution": make_group("solution", {}, **solution)}
-        if forward is not None:
-            groups["forward"] = make_group("forward", {}, **forward)
+            self.f.attrs[k] = json.dumps(v, default=str) if isinstance(v, (dict, list)) else v
+
+    def write(self, group: str, columns: dict) -> None:
+        write_groups(self.f, {group: make_group(group, {}, **columns)})
+
+    def read(self, group: str) -> dict[str, np.ndarray]:
+        """A group written before, read back (the run does not hold it meanwhile)."""
+        self.f.flush()
+        return {k: v[()] for k, v in self.f[group].items() if isinstance(v, h5py.Dataset)}
+
+    def write_innovations(self, innovations: dict) -> None:
         if len(innovations.get("t", [])):
             inn = dict(innovations)
             inn["kind"] = np.asarray(inn["kind"], dtype="S8")
-            groups["solution/innovations"] = make_group("solution/innovations", {}, **inn)
-        write_groups(f, groups)
+            self.write("solution/innovations", inn)
+
+    def close(self) -> None:
+        self.f.close()
 
 
 SMOOTHED_FIELDS = ("rms", "max", "p95", "outages", "outage_horizontal_drift_rms_m", "nees", "evaluation")
+# what plots.plot_smoother_qc takes of the forward run
+QC_COLUMNS = ("t", "lat", "lon", "h", "roll", "pitch", "heading")
 
 
 def _evaluate(solution: dict, reference: dict | None, cfg: Config, t0: float, windows_abs: list):
@@ -66,61 +80,102 @@ def _evaluate(solution: dict, reference: dict | None, cfg: Config, t0: float, wi
     return errors, (outage_drift(errors, windows_abs) if errors is not None else [])
 
 
-def write_outputs(cfg: Config, config_text: str, trial: Trial, solution: dict, loop: LoopOutput,
-                  reference: dict | None, alignment: dict, gnss_info: dict, imu_info: dict, timing: dict,
-                  t0: float, layout, smoothed: dict | None = None, estimated: dict | None = None) -> Results:
-    """Write the whole run folder (rundir.run_folder: complete or absent). ``solution`` is the
-    forward run; ``smoothed`` the smoothed one (or None)."""
-    windows_abs = [(t0 + a, t0 + b) for a, b in gnss_info["outage_windows_s"]]
-    errors, drifts = _evaluate(solution, reference, cfg, t0, windows_abs)
-    command_s = process_uptime_s()
-    timing = {**timing, "realtime_factor": timing["data_s"] / timing["wall_s"] if timing["wall_s"] > 0 else None,
-              "threads": loop.threads, "command_s": command_s,
-              "command_realtime_factor": timing["data_s"] / command_s if command_s else None}
-    filter_info = {"kind": cfg.filter.kind, "coupling": cfg.filter.coupling, "states": cfg.filter.states}
-    if cfg.filter.kind == "ukf":
-        filter_info["ukf"] = cfg.filter.ukf.model_dump()
-    if layout.consider:  # Schmidt-Kalman consider blocks carried in P (estimation/states.py)
-        filter_info["consider_states"] = sorted(layout.consider)
-    extra = {"alignment": alignment, "gnss": gnss_info, "imu": imu_info, "update_counts": loop.gating,
-             "updates": loop.updates, "trial": str(trial.path),
-             "reference_available": errors is not None}
-    innovations = loop.innovations if len(loop.innovations.get("t", [])) else None
-    report = build_report(filter_info, errors, drifts, timing, extra, t0=t0, skip_s=cfg.output.skip_s,
-                          innovations=innovations)
-    report["health"] = to_json_safe(assess(report.get("innovations"), solution, loop.gating))
-    s_errors, s_drifts = _evaluate(smoothed, reference, cfg, t0, windows_abs) if smoothed is not None else (None, [])
-    report["visibility_windows"] = visibility_windows_report(cfg.gnss.visibility, errors, s_errors, t0)
-    report["filter"]["state_count"] = layout.n  # estimated + consider + one ISB per extra GNSS (states.py)
-    report["filter"]["isb_systems"] = [SYSTEM_NAMES[x] for x in layout.isb_systems]
-    if estimated is not None:  # filter.estimate: final value ± σ of each estimated parameter (pipeline)
-        report["filter"]["estimate"] = list(cfg.filter.estimate)
-        report["estimated"] = estimated
-    if smoothed is not None:
-        s_report = build_report(filter_info, s_errors, s_drifts, timing, t0=t0, skip_s=cfg.output.skip_s)
-        report["smoothed"] = {k: s_report[k] for k in SMOOTHED_FIELDS}
-    with run_folder(cfg.output.dir) as out:
-        files = [out / "solution.h5"]
-        write_solution(files[0], smoothed if smoothed is not None else solution, loop.innovations, config_text,
-                       {"report_filter": filter_info,
-                        "layout": {k: [v.start, v.stop] for k, v in layout.blocks.items()}},
-                       forward=solution if smoothed is not None else None)
-        files += list(write_report(report, out))
+class RunOutputs:
+    """The run folder of ``process`` (rundir.run_folder: complete or absent), filled in data-flow
+    order so that the run holds one solution at a time (memory): :meth:`write_forward` writes the
+    forward solution as soon as it exists, :meth:`add_smoothed` evaluates and writes the smoothed
+    one, :meth:`add_forward` evaluates the forward one (read back from the file when smoothed),
+    :meth:`finish` writes the report, plots and HTML. ``reference`` is set by the caller before
+    the evaluations (it is read after the filter loop)."""
+
+    def __init__(self, cfg: Config, config_text: str, out: Path, t0: float, windows_s: list, layout,
+                 smoothing: bool) -> None:
+        self.cfg, self.out, self.t0, self.layout, self.smoothing = cfg, Path(out), t0, layout, smoothing
+        self.reference: dict | None = None
+        self.windows_abs = [(t0 + a, t0 + b) for a, b in windows_s]
+        self.filter_info = {"kind": cfg.filter.kind, "coupling": cfg.filter.coupling, "states": cfg.filter.states}
+        if cfg.filter.kind == "ukf":
+            self.filter_info["ukf"] = cfg.filter.ukf.model_dump()
+        if layout.consider:  # Schmidt-Kalman consider blocks carried in P (estimation/states.py)
+            self.filter_info["consider_states"] = sorted(layout.consider)
+        self.file = SolutionFile(self.out / "solution.h5", config_text,
+                                 {"report_filter": self.filter_info,
+                                  "layout": {k: [v.start, v.stop] for k, v in layout.blocks.items()}}, smoothing)
+        self.forward: dict = {}  # what is kept of each solution for the report and plots
+        self.smoothed: dict | None = None
+
+    def write_forward(self, solution: dict) -> None:
+        """Write the forward solution (group ``forward`` when smoothed: then it is not kept)."""
+        self.file.write("forward" if self.smoothing else "solution", solution)
+        self.forward["solution"] = None if self.smoothing else solution
+
+    def add_smoothed(self, solution: dict) -> None:
+        """Evaluate and write the smoothed solution (read back at :meth:`finish`)."""
+        cfg = self.cfg
+        errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs)
+        self.file.write("solution", solution)
+        s_report = build_report(self.filter_info, errors, drifts, {}, t0=self.t0, skip_s=cfg.output.skip_s)
+        self.smoothed = {"report": {k: s_report[k] for k in SMOOTHED_FIELDS},
+                         "visibility": visibility_windows_report(cfg.gnss.visibility, errors, self.t0),
+                         "errors": errors if cfg.output.plots else None}
+
+    def add_forward(self, loop: LoopOutput) -> None:
+        """Evaluate the forward solution and write the innovations; keep its report part (and the
+        solution and its errors only where plots or the returned Results need them)."""
+        cfg = self.cfg
+        solution = self.forward["solution"] if not self.smoothing else self.file.read("forward")
+        errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs)
+        self.file.write_innovations(loop.innovations)
+        innovations = loop.innovations if len(loop.innovations.get("t", [])) else None
+        report = build_report(self.filter_info, errors, drifts, {}, t0=self.t0, skip_s=cfg.output.skip_s,
+                              innovations=innovations)
+        report["health"] = to_json_safe(assess(report.get("innovations"), solution, loop.gating))
+        report["visibility_windows"] = visibility_windows_report(cfg.gnss.visibility, errors, self.t0)
+        report["reference_available"] = errors is not None
+        if self.smoothed is not None:
+            report["smoothed"] = self.smoothed["report"]
+            for row, s_row in zip(report["visibility_windows"], self.smoothed["visibility"], strict=True):
+                row["horizontal_rms_smoothed_m"] = s_row["horizontal_rms_m"]
+        plots = cfg.output.plots
+        qc = {k: solution[k] for k in QC_COLUMNS} if self.smoothing and plots else None
+        self.forward = {"report": report, "solution": qc if self.smoothing else solution,
+                        "errors": errors if plots and not self.smoothing else None}
+
+    def finish(self, trial: Trial, loop: LoopOutput, alignment: dict, gnss_info: dict, imu_info: dict,
+               timing: dict, estimated_of: Callable[[dict], dict | None]) -> tuple[dict, dict, list[Path]]:
+        """Report (json/md/html), plots and run hash: (report, the run's solution, files written).
+        ``estimated_of(solution)``: report.estimated of the run's solution."""
+        cfg, fwd, sm = self.cfg, self.forward, self.smoothed
+        final = self.file.read("solution") if sm is not None else fwd["solution"]
+        self.file.close()
+        command_s = process_uptime_s()
+        timing = {**timing, "realtime_factor": timing["data_s"] / timing["wall_s"] if timing["wall_s"] > 0 else None,
+                  "threads": loop.threads, "command_s": command_s,
+                  "command_realtime_factor": timing["data_s"] / command_s if command_s else None}
+        report = fwd["report"]
+        report["filter"]["state_count"] = self.layout.n  # estimated + consider + one ISB per extra GNSS
+        report["filter"]["isb_systems"] = [SYSTEM_NAMES[x] for x in self.layout.isb_systems]
+        estimated = estimated_of(final)
+        if estimated is not None:  # filter.estimate: final value ± σ of each estimated parameter (pipeline)
+            report["filter"]["estimate"] = list(cfg.filter.estimate)
+            report["estimated"] = estimated
+        report = complete_report(report, timing, {"alignment": alignment, "gnss": gnss_info, "imu": imu_info,
+                                                  "update_counts": loop.gating, "updates": loop.updates,
+                                                  "trial": str(trial.path)})
+        out = self.out
+        files = [out / "solution.h5", *write_report(report, out)]
         if cfg.output.plots:
             from insgnss_cli.evaluate.plots import plot_run, plot_smoother_qc
 
-            files += plot_run(smoothed if smoothed is not None else solution, reference,
-                              s_errors if smoothed is not None else errors, loop.innovations, windows_abs,
-                              out / "plots", t0=t0)
-            if smoothed is not None:
-                files.append(plot_smoother_qc(solution, smoothed, windows_abs, out / "plots", t0=t0))
+            files += plot_run(final, self.reference, (sm or fwd)["errors"], loop.innovations, self.windows_abs,
+                              out / "plots", t0=self.t0)
+            if sm is not None:
+                files.append(plot_smoother_qc(fwd["solution"], final, self.windows_abs, out / "plots", t0=self.t0))
         from insgnss_cli.evaluate.html import write_html_report
 
         files.append(write_html_report(out, "process"))
         files.append(write_run_hash(cfg, out))
-    final = cfg.output.dir
-    return Results(report, final, smoothed if smoothed is not None else solution,
-                   [final / Path(f).relative_to(out) for f in files])
+        return report, final, files
 
 
 def write_run_hash(cfg: Config, out: Path) -> Path:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from insgnss_cli.config import Config, ReferenceCfg, TextSource, TrialSources, ZuptCfg, imu_errors_si, outage_windows
+from insgnss_cli.config import Config, ReferenceCfg, TrialSources, ZuptCfg, imu_errors_si, outage_windows
 from insgnss_cli.convert import Sources, convert
 from insgnss_cli.errors import InputError
 from insgnss_cli.estimation.constraints import nhc_model, standstill, zupt_model
@@ -32,7 +32,8 @@ from insgnss_cli.gnss.spp import SppConfig
 from insgnss_cli.nav.earth import C_e_l, geodetic_to_ecef
 from insgnss_cli.nav.frames import euler_to_C_b_l
 from insgnss_cli.nav.strapdown import nav_outputs
-from insgnss_cli.output import Results, write_outputs
+from insgnss_cli.output import Results, RunOutputs
+from insgnss_cli.rundir import run_folder
 from insgnss_cli.schema import SYSTEM_NAMES, SYSTEMS, make_group
 from insgnss_cli.store import Trial, input_record
 
@@ -382,45 +383,62 @@ def reference_datum_offset(trial: Trial, cfg: Config, t0: float) -> np.ndarray:
     return off
 
 
-def _reference_columns(cfg: Config, trial: Trial, with_offset: bool = True) -> dict | None:
+# what the alignment (mode reference), the evaluation and the plots take of a reference
+REFERENCE_COLUMNS = ["t", "lat", "lon", "h", "v_enu", "roll", "pitch", "heading", "status"]
+
+
+def _reference_columns(cfg: Config, trial: Trial, with_offset: bool = True,
+                       rate_hz: float | None = None, t0: float | None = None) -> dict | None:
+    """The reference's columns: from the trial, a text file or another trial (``reference``), at
+    no more than ``rate_hz`` (:func:`reference_step`; a trial's reference is read thinned), then
+    the quality selection, MSL → ellipsoidal height and the datum offset of ``reference``."""
     ref = cfg.reference
-    if isinstance(ref, ReferenceCfg):
-        if ref.path == "trial":
-            if "reference" not in trial:
-                return None
-            cols = dict(trial["reference"].columns)
-        elif ref.format is not None:
+    path = ref.path if isinstance(ref, ReferenceCfg) else ref
+    if path == "none":
+        return None
+    if path == "trial":
+        if "reference" not in trial:
+            return None
+        cols = trial.read("reference", REFERENCE_COLUMNS, reference_step(trial["reference"]["t"], rate_hz))
+    else:
+        fmt = ref.format if isinstance(ref, ReferenceCfg) else getattr(ref, "format", None)
+        if fmt is not None:
             from insgnss_cli.decode import text
 
-            cols = dict(text.read_reference_text(ref.path, ref.format)[0].columns)
+            cols = dict(text.read_reference_text(ref.path, fmt)[0].columns)
         else:
-            cols = dict(Trial(ref.path)["reference"].columns)
-        if ref.quality is not None:
-            keep = np.isin(np.asarray(cols["status"]), ref.quality)
-            if not keep.any():
-                raise InputError(f"no reference epoch with quality {ref.quality}", "reference.quality")
-            cols = {k: np.asarray(v)[keep] for k, v in cols.items()}
-        if ref.height == "msl":
-            cols["h"] = np.asarray(cols["h"], dtype=float) + geoid_undulation(trial, ref, cols)
-        if with_offset and ref.datum_offset_enu_m is not None:
-            off = reference_datum_offset(trial, cfg, float(trial["imu"]["t"][0]))
-            C = C_e_l(float(np.median(cols["lat"])), float(np.median(cols["lon"])))
-            r = geodetic_to_ecef(cols["lat"], cols["lon"], cols["h"]) + C.T @ off
-            from insgnss_cli.nav.earth import ecef_to_geodetic
-
-            cols["lat"], cols["lon"], cols["h"] = ecef_to_geodetic(r)
+            other = Trial(path)
+            cols = other.read("reference", REFERENCE_COLUMNS, reference_step(other["reference"]["t"], rate_hz))
+        step = reference_step(cols["t"], rate_hz)
+        cols = {k: np.ascontiguousarray(v[::step]) for k, v in cols.items() if k in REFERENCE_COLUMNS}
+    if not isinstance(ref, ReferenceCfg):
         return cols
-    if ref == "none":
-        return None
-    if ref == "trial":
-        return dict(trial["reference"].columns) if "reference" in trial else None
-    if isinstance(ref, TextSource):
-        from insgnss_cli.decode import text
+    if ref.quality is not None:
+        keep = np.isin(np.asarray(cols["status"]), ref.quality)
+        if not keep.any():
+            raise InputError(f"no reference epoch with quality {ref.quality}", "reference.quality")
+        cols = {k: np.asarray(v)[keep] for k, v in cols.items()}
+    if ref.height == "msl":
+        cols["h"] = np.asarray(cols["h"], dtype=float) + geoid_undulation(trial, ref, cols)
+    if with_offset and ref.datum_offset_enu_m is not None:
+        off = reference_datum_offset(trial, cfg, float(trial["imu"]["t"][0]) if t0 is None else t0)
+        C = C_e_l(float(np.median(cols["lat"])), float(np.median(cols["lon"])))
+        r = geodetic_to_ecef(cols["lat"], cols["lon"], cols["h"]) + C.T @ off
+        from insgnss_cli.nav.earth import ecef_to_geodetic
 
-        group, _ = text.read_reference_text(ref.path, ref.format)
-        return dict(group.columns)
-    other = Trial(ref)
-    return dict(other["reference"].columns)
+        cols["lat"], cols["lon"], cols["h"] = ecef_to_geodetic(r)
+    return cols
+
+
+def reference_step(t: np.ndarray, rate_hz: float | None) -> int:
+    """Every how many rows a reference at times ``t`` is kept for an output at ``rate_hz`` (None:
+    every row). The evaluation compares the solution with the reference at the reference epochs,
+    so rows between output epochs add memory, not information (report.evaluation says the rate
+    used)."""
+    if rate_hz is None or len(t) < 3:
+        return 1
+    dt_ref = float(np.median(np.diff(t)))
+    return max(1, int(np.floor((1.0 / rate_hz) / dt_ref + 1e-6))) if dt_ref > 0 else 1
 
 
 def geoid_undulation(trial: Trial, ref, cols: dict) -> float:
@@ -440,8 +458,10 @@ def geoid_undulation(trial: Trial, ref, cols: dict) -> float:
     return float(np.median(pos["h"][k[same]] - np.asarray(cols["h"])[same]))
 
 
-def reference_for(cfg: Config, trial: Trial) -> dict | None:
-    return _reference_columns(cfg, trial)
+def reference_for(cfg: Config, trial: Trial, rate_hz: float | None = None, t0: float | None = None) -> dict | None:
+    """The run's reference (``reference``) at no more than ``rate_hz``; ``t0``: the trial's first
+    IMU time (default: read from the trial)."""
+    return _reference_columns(cfg, trial, rate_hz=rate_hz, t0=t0)
 
 
 # ------------------------------------------------------------------ run
@@ -464,9 +484,10 @@ def run(cfg: Config, config_text: str = "", progress=None) -> Results:
     # TC aligns on single-point fixes of the same observations; LC on its configured source
     meas, gnss_info = gnss_measurements(trial, cfg, t0, span, "spp" if tc else None)
     rate = cfg.output.rate_hz or imu_info["rate_hz"]
-    reference = thin_reference(reference_for(cfg, trial), rate)
-    trial.release("reference")  # the run keeps the thinned copy, and the body-frame IMU copies (memory)
-    trial.release("imu")
+    # the reference is read after the filter loop (memory: the IMU samples are gone by then),
+    # before it only when the alignment takes the initial state from it
+    reference = reference_for(cfg, trial, rate, t0) if cfg.alignment.mode == "reference" else None
+    trial.release("imu")  # the run keeps the body-frame copies
     init = initialize(t, dth, dv, meas, reference, cfg.alignment, errors, layout, lever,
                       np.asarray(cfg.output.reference_lever_arm_m, dtype=float))
     es = cfg.filter.estimate_sigma  # estimated parameters (filter.estimate, estimation/states.py)
@@ -501,40 +522,45 @@ def run(cfg: Config, config_text: str = "", progress=None) -> Results:
                       (u.alpha, u.beta, u.kappa) if cfg.filter.kind == "ukf" else None, smooth=smoothing,
                       progress=progress)
     loop_s = time.perf_counter() - t_loop
-    if tc and epochs:
+    has_epochs = bool(epochs)
+    del t, dth, dv, epochs, meas  # the IMU samples and the measurement models are done with (memory)
+    if tc and has_epochs:
         gnss_info["clock_steps_absorbed"] = steps_of.steps
-    if layout.isb_systems and len(loop.clock) and len(loop.pdiag):  # the forward run's last estimate ± 1σ
+    if layout.isb_systems and len(loop.clock):  # the forward run's last estimate ± 1σ
         isb = layout["isb"]
         gnss_info["isb_estimated_m"] = {
-            SYSTEM_NAMES[x]: {"value": float(loop.clock[-1, 3 + i]), "sigma": float(np.sqrt(loop.pdiag[-1, isb][i]))}
+            SYSTEM_NAMES[x]: {"value": float(loop.clock[-1, 3 + i]), "sigma": float(np.sqrt(loop.p_diag_end[isb][i]))}
             for i, x in enumerate(layout.isb_systems)}
     windows = gnss_info["outage_windows_s"]
     configured = {"lever": lever, "dt_imu": cfg.imu.time_offset_s}
-    solution = solution_columns(loop, layout, windows=windows, t0=t0, configured=configured)
-    t_smooth = time.perf_counter()
-    smoothed = smoothed_solution(loop, layout, windows, t0, configured) if loop.nodes is not None else None
-    smoother_s = time.perf_counter() - t_smooth
-    data_s = float(loop.t[-1] - loop.t[0]) if len(loop.t) > 1 else 0.0
-    # wall_s: this run (loading the trial to the solutions); loop_s: the filter loop alone;
-    # command_s (added when the outputs are written): the whole command since its process started
-    timing = {"data_s": data_s, "wall_s": time.perf_counter() - wall0, "loop_s": loop_s, "smoother_s": smoother_s}
-    estimated = estimated_report(smoothed if smoothed is not None else solution, layout, cfg)
-    return write_outputs(cfg, config_text, trial, solution, loop, reference, init.info, gnss_info, imu_info,
-                         timing, t0, layout, smoothed, estimated)
-
-
-def thin_reference(reference: dict | None, rate_hz: float) -> dict | None:
-    """The reference at no more than the solution's output rate (``output.rate_hz``): every k-th
-    row of a faster one. The evaluation compares the solution with the reference at the reference
-    epochs, so rows between output epochs add memory, not information (report.evaluation says the
-    rate used)."""
-    if reference is None or len(reference["t"]) < 3:
-        return reference
-    dt_ref = float(np.median(np.diff(reference["t"])))
-    k = int(np.floor((1.0 / rate_hz) / dt_ref + 1e-6)) if dt_ref > 0 else 1
-    if k <= 1:
-        return reference
-    return {name: np.ascontiguousarray(col[::k]) for name, col in reference.items()}
+    smoother_s = 0.0
+    with run_folder(cfg.output.dir) as folder:
+        out = RunOutputs(cfg, config_text, folder, t0, windows, layout, loop.nodes is not None)
+        try:  # each solution written as soon as it exists, evaluated once the filter rows are gone (memory)
+            out.write_forward(solution_columns(loop, layout, windows=windows, t0=t0, configured=configured))
+            smoothed = None
+            if loop.nodes is not None:
+                t_smooth = time.perf_counter()
+                smoothed = smoothed_solution(loop, layout, windows, t0, configured)
+                smoother_s = time.perf_counter() - t_smooth
+            data_s = float(loop.t[-1] - loop.t[0]) if len(loop.t) > 1 else 0.0
+            loop.release_rows()
+            out.reference = reference if reference is not None else reference_for(cfg, trial, rate, t0)
+            trial.release("reference")  # the run keeps the thinned copy
+            if smoothed is not None:
+                out.add_smoothed(smoothed)
+                del smoothed
+            out.add_forward(loop)
+            # wall_s: this run (loading the trial to the solutions, evaluated and written); loop_s:
+            # the filter loop alone; command_s (added with the report): the whole command since its
+            # process started
+            timing = {"data_s": data_s, "wall_s": time.perf_counter() - wall0, "loop_s": loop_s,
+                      "smoother_s": smoother_s}
+            report, final, files = out.finish(trial, loop, init.info, gnss_info, imu_info, timing,
+                                              lambda solution: estimated_report(solution, layout, cfg))
+        finally:
+            out.file.close()
+    return Results(report, cfg.output.dir, final, [cfg.output.dir / Path(f).relative_to(folder) for f in files])
 
 
 def grid_nodes(epochs: list[Epoch], t_start: float, interval_s: float) -> list[Epoch]:
@@ -727,22 +753,25 @@ def solution_columns(loop: LoopOutput, layout, windows: list, t0: float,
     """Filter output rows → the /solution columns (geodetic, ENU, Euler, σ's, sensor errors, and
     the estimated parameters with their σ's: ``configured`` holds the configured lever arm and
     time offset the estimated corrections add to)."""
-    r, v, q = loop.nav[:, 0:3], loop.nav[:, 3:6], loop.nav[:, 6:10]
-    no = nav_outputs(r, v, q)
-    s_pos, s_vel, s_rph, c_pos, c_vel, c_rph = (np.empty((len(loop.t), 3)) for _ in range(6))
-    for sl in (slice(i, i + 20000) for i in range(0, len(loop.t), 20000)):  # bounded temporaries
-        (s_pos[sl], c_pos[sl]), (s_vel[sl], c_vel[sl]), (s_rph[sl], c_rph[sl]) = _enu_sigmas(
-            loop.pblk[sl].astype(float), no.lat[sl], no.lon[sl], no.heading[sl], no.pitch[sl])
+    m = len(loop.t)
+    cols = {"t": loop.t, **{name: np.empty(m) for name in ("lat", "lon", "h", "roll", "pitch", "heading")}}
+    cols["v_enu"] = np.empty((m, 3))
+    for name in ("sigma_pos_enu", "sigma_v_enu", "sigma_rph", "corr_pos_enu", "corr_v_enu", "corr_rph"):
+        cols[name] = np.empty((m, 3), np.float32)
+    for sl in (slice(i, i + 20000) for i in range(0, m, 20000)):  # bounded temporaries
+        no = nav_outputs(loop.nav[sl, 0:3], loop.nav[sl, 3:6], loop.nav[sl, 6:10])
+        for name in ("lat", "lon", "h", "v_enu", "roll", "pitch", "heading"):
+            cols[name][sl] = getattr(no, name)
+        (cols["sigma_pos_enu"][sl], cols["corr_pos_enu"][sl]), (cols["sigma_v_enu"][sl], cols["corr_v_enu"][sl]), \
+            (cols["sigma_rph"][sl], cols["corr_rph"][sl]) = _enu_sigmas(loop.pblk[sl].astype(float), no.lat, no.lon,
+                                                                      no.heading, no.pitch)
     sens = loop.sens
-    cols = {
-        "t": loop.t, "lat": no.lat, "lon": no.lon, "h": no.h, "v_enu": no.v_enu, "roll": no.roll,
-        "pitch": no.pitch, "heading": no.heading, "sigma_pos_enu": s_pos, "sigma_v_enu": s_vel, "sigma_rph": s_rph,
-        "corr_pos_enu": c_pos, "corr_v_enu": c_vel, "corr_rph": c_rph,
+    cols.update({
         "gyro_bias": sens[:, 3:6] + sens[:, 9:12], "accel_bias": sens[:, 0:3] + sens[:, 6:9],
-        "n_sats": loop.n_sats,
+        "n_sats": loop.n_sats.astype(np.int16),
         "gnss_available": ~np.any([(loop.t >= t0 + a) & (loop.t < t0 + b) for a, b in windows], axis=0)
         if windows else np.ones(len(loop.t), dtype=bool),
-    }  # fmt: skip
+    })  # fmt: skip
     if layout.estimated("sa"):
         cols["accel_scale"], cols["gyro_scale"] = sens[:, 12:15], sens[:, 15:18]
     configured = configured or {}

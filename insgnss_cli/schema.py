@@ -189,17 +189,19 @@ GROUPS: dict[str, dict[str, Column]] = {
     # ---- solution files (insgnss process) ----
     "solution": {
         **_NAV,
-        "sigma_pos_enu": Column("f8", "m", 3, "enu"),
-        "sigma_v_enu": Column("f8", "m/s", 3, "enu"),
-        "sigma_rph": Column("f8", "rad", 3),
+        # σ's, correlations and sensor errors in float32 (7 digits; the filter keeps P in float32
+        # rows too): a 1 h 200 Hz solution at 50 Hz is 33 MB in memory instead of 50
+        "sigma_pos_enu": Column("f4", "m", 3, "enu"),
+        "sigma_v_enu": Column("f4", "m/s", 3, "enu"),
+        "sigma_rph": Column("f4", "rad", 3),
         # correlation coefficients (ρ01, ρ02, ρ12) of the same 3×3 covariance blocks
-        "corr_pos_enu": Column("f8", "1", 3, "enu", required=False),
-        "corr_v_enu": Column("f8", "1", 3, "enu", required=False),
-        "corr_rph": Column("f8", "1", 3, required=False),
-        "gyro_bias": Column("f8", "rad/s", 3, "imu"),
-        "accel_bias": Column("f8", "m/s^2", 3, "imu"),
-        "gyro_scale": Column("f8", "1 (fraction)", 3, "imu", required=False),
-        "accel_scale": Column("f8", "1 (fraction)", 3, "imu", required=False),
+        "corr_pos_enu": Column("f4", "1", 3, "enu", required=False),
+        "corr_v_enu": Column("f4", "1", 3, "enu", required=False),
+        "corr_rph": Column("f4", "1", 3, required=False),
+        "gyro_bias": Column("f4", "rad/s", 3, "imu"),
+        "accel_bias": Column("f4", "m/s^2", 3, "imu"),
+        "gyro_scale": Column("f4", "1 (fraction)", 3, "imu", required=False),
+        "accel_scale": Column("f4", "1 (fraction)", 3, "imu", required=False),
         "clock_bias": Column("f8", "m", required=False),
         "clock_drift": Column("f8", "m/s", required=False),
         # estimated parameters (filter.estimate): configured value + estimated correction, and 1σ

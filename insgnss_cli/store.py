@@ -188,6 +188,7 @@ def _read_attrs(obj: h5py.HLObject) -> dict:
 
 
 def read_groups(f: h5py.File) -> dict[str, Group]:
+    """Every group of an open file with all its columns read (solution files, tests)."""
     out: dict[str, Group] = {}
 
     def visit(name: str, obj: h5py.HLObject) -> None:
@@ -195,6 +196,92 @@ def read_groups(f: h5py.File) -> dict[str, Group]:
             cols = {k: v[()] for k, v in obj.items() if isinstance(v, h5py.Dataset)}
             if cols or obj.attrs:
                 out[name] = Group(name, cols, _read_attrs(obj))
+
+    f.visititems(visit)
+    return out
+
+
+class _LazyGroup(Group):
+    """A trial group whose columns are read from the file on first use (:class:`Trial`): the
+    attributes, the dataset shapes and dtypes, the time column and the /gnss/epochs index columns
+    are read (and validated) when the trial is opened; the rest when the run asks for it."""
+
+    def __init__(self, name: str, attrs: dict, shapes: dict[str, tuple], dtypes: dict[str, np.dtype],
+                 loaded: dict[str, np.ndarray], path: Path) -> None:
+        self.name, self.attrs, self.shapes, self.dtypes = name, attrs, shapes, dtypes
+        self._loaded, self._path = loaded, path
+
+    @property
+    def columns(self) -> dict[str, np.ndarray]:
+        missing = [c for c in self.shapes if c not in self._loaded]
+        if missing:
+            self._loaded.update(_read_columns(self._path, self.name, missing))
+        return self._loaded
+
+    def __len__(self) -> int:
+        return next(iter(self.shapes.values()))[0] if self.shapes else 0
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._loaded and key in self.shapes:
+            self._loaded.update(_read_columns(self._path, self.name, [key]))
+        return self._loaded[key]
+
+    def forget(self) -> None:
+        """Drop the columns read so far (they are read again when used)."""
+        self._loaded.clear()
+
+    def read(self, columns: list[str] | None = None, step: int = 1) -> dict[str, np.ndarray]:
+        """Columns (default: all) of every ``step``-th row, read from the file without keeping them."""
+        names = list(self.shapes) if columns is None else [c for c in columns if c in self.shapes]
+        if step <= 1:
+            return {c: self[c] for c in names}
+        held = {c: self._loaded[c][::step] for c in names if c in self._loaded}
+        return {**held, **_read_columns(self._path, self.name, [c for c in names if c not in held], step)}
+
+
+def _read_columns(path: Path, group: str, names: list[str], step: int = 1) -> dict[str, np.ndarray]:
+    """Datasets of one group (every ``step``-th row), cast to the schema's dtypes."""
+    spec = GROUPS.get(group, {})
+    out = {}
+    try:
+        with h5py.File(path, "r") as f:
+            for c in names:
+                ds = f[group][c]
+                out[c] = ds[()] if step <= 1 else ds[::step]
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise InputError(f"unreadable HDF5 content ({type(exc).__name__}: {exc})", f"{path}:/{group}") from None
+    for c, a in out.items():
+        if c in spec:
+            out[c] = _cast(a, np.dtype(spec[c].dtype), f"{path}:/{group}/{c}")
+    return out
+
+
+def _cast(a: np.ndarray, want: np.dtype, where: str) -> np.ndarray:
+    if want.kind == "f" and a.dtype.kind == "f":
+        return a.astype(want, copy=False)
+    if a.dtype == want:
+        return a
+    try:
+        return a.astype(want)
+    except (ValueError, TypeError, OverflowError):
+        raise InputError(f"values of dtype {a.dtype} cannot be read as {want}", where) from None
+
+
+# columns read when a trial is opened: what the data checks of validate_groups need
+_EAGER = ("t", "offset", "count", "epoch")
+
+
+def scan_groups(f: h5py.File, path: Path) -> dict[str, Group]:
+    """The groups of an open trial, lazily: attributes, shapes and dtypes now, data on use."""
+    out: dict[str, Group] = {}
+
+    def visit(name: str, obj: h5py.HLObject) -> None:
+        if isinstance(obj, h5py.Group) and name != "meta":
+            sets = {k: v for k, v in obj.items() if isinstance(v, h5py.Dataset)}
+            if sets or obj.attrs:
+                eager = {k: v[()] for k, v in sets.items() if k in _EAGER}
+                out[name] = _LazyGroup(name, _read_attrs(obj), {k: v.shape for k, v in sets.items()},
+                                       {k: v.dtype for k, v in sets.items()}, eager, path)
 
     f.visititems(visit)
     return out
@@ -211,48 +298,54 @@ def _castable(have: np.dtype, want: np.dtype) -> bool:
     return have.kind in "biuf"
 
 
+def _layout(g: Group) -> tuple[dict[str, tuple], dict[str, np.dtype]]:
+    """Shapes and dtypes of a group's columns, without reading a lazy group's data."""
+    if isinstance(g, _LazyGroup):
+        return g.shapes, g.dtypes
+    cols = {c: np.asarray(a) for c, a in g.columns.items()}
+    return {c: a.shape for c, a in cols.items()}, {c: a.dtype for c, a in cols.items()}
+
+
+def _column(g: Group, name: str) -> np.ndarray | None:
+    return g[name] if name in _layout(g)[0] else None
+
+
 def validate_groups(groups: dict[str, Group], where: str) -> None:
     """Check every schema group read from a file; InputError naming the dataset otherwise.
 
-    Required columns present, dtypes castable (then cast to the schema's), widths, equal lengths,
-    time columns ``t`` finite and non-decreasing, /gnss/epochs consistent with /gnss/obs.
+    Required columns present, dtypes castable (read columns cast to the schema's), widths, equal
+    lengths, time columns ``t`` finite and non-decreasing, /gnss/epochs consistent with /gnss/obs.
     """
     for name, g in groups.items():
         spec = GROUPS.get(name)
-        if spec is None or (not g.columns and not any(c.required for c in spec.values())):
-            continue
-        if not g.columns:
-            continue  # an attribute-only group of the same name (written by another tool): nothing to read
-        missing = [c for c, col in spec.items() if col.required and c not in g.columns]
+        shapes, dtypes = _layout(g)
+        if spec is None or not shapes:
+            continue  # not a schema group, or attribute-only (written by another tool): nothing to read
+        missing = [c for c, col in spec.items() if col.required and c not in shapes]
         if missing:
             raise InputError(f"dataset missing (the trial is damaged; convert again): {', '.join(missing)}",
                              f"{where}:/{name}")
         n = None
-        for c, arr in list(g.columns.items()):
+        held = g._loaded if isinstance(g, _LazyGroup) else g.columns
+        for c, shape in shapes.items():
             col = spec.get(c)
             ds = f"{where}:/{name}/{c}"
             if col is None:
                 continue
-            a = np.asarray(arr)
             want = np.dtype(col.dtype)
-            if not _castable(a.dtype, want):
-                raise InputError(f"dtype {a.dtype} does not fit the schema's {want}", ds)
-            shape_ok = (a.ndim == 2 and a.shape[1] == col.width) if col.width else a.ndim == 1
+            if not _castable(dtypes[c], want):
+                raise InputError(f"dtype {dtypes[c]} does not fit the schema's {want}", ds)
+            shape_ok = (len(shape) == 2 and shape[1] == col.width) if col.width else len(shape) == 1
             if not shape_ok:
                 expect = f"(N, {col.width})" if col.width else "(N,)"
-                raise InputError(f"shape {a.shape}, expected {expect}", ds)
+                raise InputError(f"shape {shape}, expected {expect}", ds)
             if n is None:
-                n, first = len(a), c
-            elif len(a) != n:
-                raise InputError(f"{len(a)} rows but /{name}/{first} has {n}", ds)
-            if want.kind == "f" and a.dtype.kind == "f":
-                g.columns[c] = a.astype(want, copy=False)
-            elif a.dtype != want:
-                try:
-                    g.columns[c] = a.astype(want)
-                except (ValueError, TypeError, OverflowError):
-                    raise InputError(f"values of dtype {a.dtype} cannot be read as {want}", ds) from None
-        t = g.columns.get("t")
+                n, first = shape[0], c
+            elif shape[0] != n:
+                raise InputError(f"{shape[0]} rows but /{name}/{first} has {n}", ds)
+            if c in held:
+                held[c] = _cast(np.asarray(held[c]), want, ds)
+        t = held.get("t")
         if t is not None and len(t):
             ds = f"{where}:/{name}/t"
             bad = ~np.isfinite(t)
@@ -262,12 +355,12 @@ def validate_groups(groups: dict[str, Group], where: str) -> None:
             if back.size:
                 raise InputError(f"time goes backwards at row {int(back[0]) + 1} ({back.size} times)", ds)
     obs, ep = groups.get("gnss/obs"), groups.get("gnss/epochs")
-    if obs is not None and ep is not None and obs.columns and ep.columns:
-        off, cnt = ep.columns.get("offset"), ep.columns.get("count")
+    if obs is not None and ep is not None and len(obs) and len(ep):
+        off, cnt = _column(ep, "offset"), _column(ep, "count")
         if off is not None and cnt is not None and len(off):
             if (off < 0).any() or (cnt < 0).any() or int((off + cnt).max()) > len(obs):
                 raise InputError(f"offsets/counts point outside /gnss/obs ({len(obs)} rows)", f"{where}:/gnss/epochs")
-        e = obs.columns.get("epoch")
+        e = _column(obs, "epoch")
         if e is not None and len(e) and (int(e.min()) < 0 or int(e.max()) >= len(ep)):
             raise InputError(f"epoch index outside /gnss/epochs ({len(ep)} rows)", f"{where}:/gnss/obs/epoch")
 
@@ -286,8 +379,10 @@ class _Released(Group):
 class Trial:
     """A trial read from HDF5: ``groups`` by name, ``decode_report``, ``inputs`` and root attrs.
 
-    Every schema group is validated on reading (:func:`validate_groups`): a damaged trial is an
-    InputError naming the dataset, never a traceback later.
+    Every schema group is validated on opening (:func:`validate_groups`: layout, time columns,
+    observation index), so a damaged trial is an InputError naming the dataset, never a traceback
+    later; the other columns are read when first used (:class:`_LazyGroup`: a run holds only what
+    it uses, and a fast reference can be read thinned, :meth:`Trial.read`).
     """
 
     def __init__(self, path: Path) -> None:
@@ -296,7 +391,7 @@ class Trial:
         with _open(self.path, "trial") as f:
             try:
                 self.attrs = _read_attrs(f)
-                self.groups = read_groups(f)
+                self.groups = scan_groups(f, self.path)
                 rep = f["meta/decode_report"][()] if "meta/decode_report" in f else b"{}"
             except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
                 raise InputError(f"unreadable HDF5 content ({type(exc).__name__}: {exc})", where) from None
@@ -314,11 +409,20 @@ class Trial:
         # settings they depend on: computed once per trial object, gone with it
         self.derived: dict = {}
         validate_groups(self.groups, where)
+        for g in self.groups.values():  # what the checks read is read again when used
+            g.forget()
 
     def release(self, name: str) -> None:
         """Drop a group's data once the run holds what it needs of it (memory); a later access says so."""
         if name in self.groups:
             self.groups[name] = _Released(name, str(self.path))
+
+    def read(self, name: str, columns: list[str] | None = None, step: int = 1) -> dict[str, np.ndarray]:
+        """Columns of a group (default: all), every ``step``-th row: a fast reference thinned to the
+        output rate is read as such, never whole."""
+        g = self[name]
+        return g.read(columns, step) if isinstance(g, _LazyGroup) else {
+            c: np.asarray(a)[::step] for c, a in g.columns.items() if columns is None or c in columns}
 
     def __contains__(self, name: str) -> bool:
         return name in self.groups

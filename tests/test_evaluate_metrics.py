@@ -240,3 +240,28 @@ def test_innovation_stats_per_kind_and_prn():
     skipped = metrics.innovation_stats(innov, skip_s=1.0)
     assert skipped["psr"]["count"] == 4 and skipped["psr"]["accepted_fraction"] == 1.0
     assert metrics.innovation_stats({k: v[:0] for k, v in innov.items()}) == {}
+
+
+def test_blockwise_evaluation_equals_one_block(monkeypatch):
+    """errors_vs_reference in blocks of 7 reference epochs (solution rows shared at the block
+    edges, lever-arm rate by central differences) = the same in one block, to rounding."""
+    t_sol = np.arange(0.0, 60.0, 0.1)
+    enu, vel = _circle(t_sol)
+    rph = np.column_stack([0.02 * np.sin(t_sol), 0.01 * np.cos(t_sol), np.mod(0.3 * t_sol, 2 * np.pi)])
+    sig = np.column_stack([1.0 + 0.01 * t_sol, 2.0 + 0.0 * t_sol, 3.0 - 0.01 * t_sol]).astype(np.float32)
+    corr = np.tile(np.array([0.1, -0.2, 0.3], np.float32), (len(t_sol), 1))
+    sol = _track(T0 + t_sol, enu, vel, rph, sigma_pos_enu=sig, sigma_v_enu=sig, sigma_rph=sig,
+                 corr_pos_enu=corr, corr_v_enu=corr, corr_rph=corr)
+    t_ref = np.arange(0.013, 60.0, 0.25)
+    enu_r, vel_r = _circle(t_ref)
+    ref = _track(T0 + t_ref, enu_r + 0.3, vel_r, rph[:1].repeat(len(t_ref), axis=0))
+    monkeypatch.setattr(metrics, "EVAL_CHUNK", 10**9)
+    whole = metrics.errors_vs_reference(sol, ref, [0.5, 1.2, 0.8])
+    monkeypatch.setattr(metrics, "EVAL_CHUNK", 7)
+    blocks = metrics.errors_vs_reference(sol, ref, [0.5, 1.2, 0.8])
+    assert len(whole) == len(blocks) == len(t_ref)
+    for name in ("pos_enu", "vel_enu", "att"):
+        np.testing.assert_allclose(getattr(blocks, name), getattr(whole, name), rtol=0, atol=1e-9)
+    for name in ("sigma_pos_enu", "corr_rph"):  # float32 σ's stay float32, equal exactly
+        assert getattr(blocks, name).dtype == np.float32
+        np.testing.assert_array_equal(getattr(blocks, name), getattr(whole, name))

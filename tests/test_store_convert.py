@@ -90,3 +90,20 @@ def test_reading_a_bad_trial_is_an_input_error(tmp_path, make):
             f["a"] = 1
     with pytest.raises(InputError):
         Trial(p)
+
+
+def test_trial_reads_columns_on_use_and_a_thinned_group_row_for_row(tmp_path):
+    """Opening a trial reads no column data (the checks' time columns are dropped again); a column
+    is read when used; Trial.read(name, columns, step) gives exactly every step-th row."""
+    convert(Sources(novatel=[shared_file(OEMV), shared_file(BESTPOS)]), tmp_path / "t.h5")
+    full = _datasets(tmp_path / "t.h5")
+    trial = Trial(tmp_path / "t.h5")
+    pos = trial.groups["gnss/pos"]
+    assert not pos._loaded and len(pos) == len(full["gnss/pos/t"])
+    np.testing.assert_array_equal(pos["lat"], full["gnss/pos/lat"])
+    assert set(pos._loaded) == {"lat"}
+    for step in (1, 3):
+        part = trial.read("gnss/pos", ["t", "sigma_enu", "no such column"], step)
+        assert set(part) == {"t", "sigma_enu"}
+        np.testing.assert_array_equal(part["sigma_enu"], full["gnss/pos/sigma_enu"][::step])
+        np.testing.assert_array_equal(part["t"], full["gnss/pos/t"][::step])

@@ -56,9 +56,9 @@ class LoopSettings:
 class LoopOutput:
     t: np.ndarray
     nav: np.ndarray  # (M, 10)
-    pdiag: np.ndarray  # (M, n)
+    pdiag: np.ndarray  # (M, n) with estimated parameters (states.py), else (M, 0)
     pblk: np.ndarray  # (M, 3, 3, 3): the pos, vel and att blocks of P
-    sens: np.ndarray  # (M, 18)
+    sens: np.ndarray  # (M, 18) float32
     n_sats: np.ndarray  # (M,) satellites used at each row, 0 in outages (satellites_per_row)
     innovations: dict[str, np.ndarray] = field(default_factory=dict)
     gating: dict[str, int] = field(default_factory=dict)
@@ -66,6 +66,12 @@ class LoopOutput:
     clock: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (t, c·dt_r, c·ḋt_r, ISBs…) at updates
     threads: int = 1  # most threads the UKF sigma-point loop ran on (threads.budget)
     nodes: NodeStore | None = None  # what the smoother's backward pass needs (estimation.smoother)
+    p_diag_end: np.ndarray = field(default_factory=lambda: np.zeros(0))  # diag(P) at the last sample
+
+    def release_rows(self) -> None:
+        """Drop the output rows and smoother nodes once the solutions are made of them (memory)."""
+        self.nav = self.pdiag = self.pblk = self.sens = None
+        self.nodes = None
 
 
 def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initial, epochs: Sequence[Epoch],
@@ -86,9 +92,11 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     n_out = (len(t) - k0) // s.out_every + 2
     out_t, out_nav = np.zeros(n_out), np.zeros((n_out, 10))
     # output rows keep the 18 sensor values, and the parameters too when some are estimated (states.py)
-    out_pdiag = np.zeros((n_out, layout.n), np.float32)
-    out_sens = np.zeros((n_out, len(sens) if layout.estimates() else 18))
-    out_pblk = np.zeros((n_out, 3, 3, 3), np.float32)  # variances need no double precision
+    # diag(P) per row only where solution columns take it (σ of estimated parameters; else width 0)
+    out_pdiag = np.zeros((n_out, layout.n if layout.estimates() else 0), np.float32)
+    # float32 rows: variances, sensor errors and parameters need no double precision (memory)
+    out_sens = np.zeros((n_out, len(sens) if layout.estimates() else 18), np.float32)
+    out_pblk = np.zeros((n_out, 3, 3, 3), np.float32)
     off = layout.offsets()
     consider = layout.consider_mask()  # Schmidt–Kalman consider states (never estimated)
     rec: dict[str, list] = {k: [] for k in ("t", "kind", "prn", "value", "sigma", "normalized", "accepted")}
@@ -100,8 +108,8 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
 
     sigma = SigmaPoints(ukf_weights(layout.n, *ukf), layout["att"]) if ukf is not None else None
     dummy = (np.zeros(1), np.zeros((1, 10)), np.zeros((1, layout.n), np.float32), np.zeros((1, 3, 3, 3), np.float32),
-             np.zeros((1, 18)))
-    nodes = NodeStore(layout.n, None if consider is None else ~consider, len(sens)) if smooth else None
+             np.zeros((1, 18), np.float32))
+    nodes = NodeStore(layout.n, None if consider is None else ~consider, len(sens), len(epochs) + 1) if smooth else None
     no_phi = np.zeros((0, 0))
     phi = np.eye(layout.n) if smooth and sigma is None else no_phi  # EKF: Φ since the last node
     last = {"P_post": P.copy(), "cross": None, "shift": None}  # UKF: D and mean shift of the last step
@@ -240,7 +248,8 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
               "ukf_cholesky_repairs": sigma.repairs if sigma else 0,
               "ukf_narrowed_draws": sigma.narrowed if sigma else 0}
     return LoopOutput(out_t[:m], out_nav[:m], out_pdiag[:m], out_pblk[:m], out_sens[:m], n_sats, innov, counts,
-                      updates, np.asarray(clock_rec).reshape(-1, 1 + len(clock)), threads_used, nodes)
+                      updates, np.asarray(clock_rec).reshape(-1, 1 + len(clock)), threads_used, nodes,
+                      np.diag(P).copy())
 
 
 def satellites_per_row(t_rows: np.ndarray, sat_t: np.ndarray, sat_n: np.ndarray) -> np.ndarray:
@@ -263,27 +272,33 @@ def satellites_per_row(t_rows: np.ndarray, sat_t: np.ndarray, sat_n: np.ndarray)
 def _record(rec: dict, t: float, inn: Innovation, accepted: bool, nav: np.ndarray) -> None:
     """Keep the innovations; position/velocity triplets are stored in local ENU for reading."""
     S, z, kinds = inn.S, inn.z, inn.kinds
+    n = len(kinds)
+    v, var = np.array(z, dtype=float), np.diag(S).copy()  # rows as they are, triplets rotated below
+    names: list[str] = []
+    prns: list[int] = []
+    C = None  # ECEF -> ENU at the state's position, built at the first triplet
     i = 0
-    lat, lon, _ = ecef_to_geodetic(nav[None, 0:3])
-    C = C_e_l(lat[0], lon[0])
-    while i < len(kinds):
+    while i < n:
         kind = kinds[i]
-        if kind in ("pos", "vel") and i + 2 < len(kinds) and kinds[i + 2] == kind:
-            v = C @ z[i : i + 3]
-            sig = np.sqrt(np.diag(C @ S[i : i + 3, i : i + 3] @ C.T))
-            names = [f"{kind}_{a}" for a in "enu"]
-            prns = [-1, -1, -1]
-            step = 3
+        if kind in ("pos", "vel") and i + 2 < n and kinds[i + 2] == kind:
+            if C is None:
+                lat, lon, _ = ecef_to_geodetic(nav[None, 0:3])
+                C = C_e_l(lat[0], lon[0])
+            v[i : i + 3] = C @ z[i : i + 3]
+            var[i : i + 3] = np.diag(C @ S[i : i + 3, i : i + 3] @ C.T)
+            names += [f"{kind}_{a}" for a in "enu"]
+            prns += [-1, -1, -1]
+            i += 3
         else:
-            v, sig = z[i : i + 1], np.sqrt(S[i : i + 1, i].ravel())
             name, _, prn = kind.partition(":")
-            names, prns, step = [name], [int(prn) if prn else -1], 1
-        for j in range(step):
-            rec["t"].append(t)
-            rec["kind"].append(names[j])
-            rec["prn"].append(prns[j])
-            rec["value"].append(float(v[j]))
-            rec["sigma"].append(float(sig[j]))
-            rec["normalized"].append(float(v[j] / sig[j]) if sig[j] > 0 else np.nan)
-            rec["accepted"].append(accepted)
-        i += step
+            names.append(name)
+            prns.append(int(prn) if prn else -1)
+            i += 1
+    sig = np.sqrt(var)
+    rec["t"] += [t] * n
+    rec["kind"] += names
+    rec["prn"] += prns
+    rec["value"] += v.tolist()
+    rec["sigma"] += sig.tolist()
+    rec["normalized"] += np.divide(v, sig, out=np.full(n, np.nan), where=sig > 0).tolist()
+    rec["accepted"] += [accepted] * n

@@ -44,34 +44,41 @@ from numba import njit
 
 from insgnss_cli.estimation.ekf import feedback_into
 
-_CHUNK = 1024  # nodes per storage chunk
-
 
 class NodeStore:
-    """Per-node arrays of the forward pass, grown in chunks (float32 covariances: variances need no
-    double precision; the backward pass computes in float64)."""
+    """Per-node arrays of the forward pass, one contiguous array per quantity sized for
+    ``capacity`` nodes (the loop knows its epoch count; doubled if ever full), so the backward
+    pass reads them without copies. float32 covariances: variances need no double precision; the
+    backward pass computes in float64."""
 
-    def __init__(self, n: int, estimated: np.ndarray | None = None, sens_width: int = 18) -> None:
+    def __init__(self, n: int, estimated: np.ndarray | None = None, sens_width: int = 18,
+                 capacity: int = 1024) -> None:
         self.n = n
         self.sens_width = sens_width
         self.estimated = estimated
         self.split = ConsiderSplit(~estimated) if estimated is not None else None
         self.count = 0
-        self._chunks: list[dict[str, np.ndarray]] = []
+        self._arrays = self._allocate(max(1, capacity))
+
+    def _allocate(self, size: int) -> dict[str, np.ndarray]:
+        n = self.n
+        return {
+            "t": np.zeros(size), "nav": np.zeros((size, 10)), "sens": np.zeros((size, self.sens_width)),
+            "clock": np.zeros((size, 2)), "dx": np.zeros((size, n)), "shift": np.zeros((size, n)),
+            "P_prior": np.zeros((size, n, n), np.float32), "P_post": np.zeros((size, n, n), np.float32),
+            "G": np.zeros((size, n, n), np.float32),
+            "G0": np.zeros((size if self.estimated is not None else 1, n, n), np.float32),
+        }  # fmt: skip
 
     def _slot(self) -> tuple[dict[str, np.ndarray], int]:
-        i = self.count % _CHUNK
-        if i == 0:
-            n = self.n
-            self._chunks.append({
-                "t": np.zeros(_CHUNK), "nav": np.zeros((_CHUNK, 10)), "sens": np.zeros((_CHUNK, self.sens_width)),
-                "clock": np.zeros((_CHUNK, 2)), "dx": np.zeros((_CHUNK, n)), "shift": np.zeros((_CHUNK, n)),
-                "P_prior": np.zeros((_CHUNK, n, n), np.float32), "P_post": np.zeros((_CHUNK, n, n), np.float32),
-                "G": np.zeros((_CHUNK, n, n), np.float32), "G0": np.zeros((_CHUNK if self.estimated is not None else 1,
-                                                                               n, n), np.float32),
-            })  # fmt: skip
+        size = len(self._arrays["t"])
+        if self.count == size:  # full: double (zeros are not touched, so unused room costs no memory)
+            grown = self._allocate(2 * size)
+            for k, a in self._arrays.items():
+                grown[k][: len(a)] = a
+            self._arrays = grown
         self.count += 1
-        return self._chunks[-1], i
+        return self._arrays, self.count - 1
 
     def add(self, t: float, P_prior: np.ndarray, cross: np.ndarray | None, shift: np.ndarray | None,
             P_post_prev: np.ndarray | None = None) -> None:
@@ -98,12 +105,11 @@ class NodeStore:
         c["nav"][i], c["sens"][i], c["clock"][i] = nav, sens, clock
 
     def _at(self, k: int) -> tuple[dict[str, np.ndarray], int]:
-        return self._chunks[k // _CHUNK], k % _CHUNK
+        return self._arrays, k
 
     def column(self, name: str) -> np.ndarray:
-        if not self._chunks:
-            return np.zeros((0,))
-        return np.concatenate([c[name] for c in self._chunks])[: self.count]
+        """The first ``count`` rows of a quantity (a view)."""
+        return self._arrays[name][: self.count]
 
 
 def smoother_gain(cross: np.ndarray, P_prior_next: np.ndarray) -> np.ndarray:

@@ -144,6 +144,9 @@ def _corr(columns: Columns, name: str, t_new: np.ndarray, t: np.ndarray) -> np.n
     return interp_columns(t_new, t, columns[name]) if name in columns else None
 
 
+EVAL_CHUNK = 20000  # reference epochs per block of :func:`errors_vs_reference` (bounded temporaries)
+
+
 def errors_vs_reference(
     solution: Columns,
     reference: Columns,
@@ -158,6 +161,7 @@ def errors_vs_reference(
     z up) goes from the solution point to the reference point: ``r_ref = r_sol + C_b_e l_b`` and
     ``v_ref = v_sol + d/dt(C_b_e l_b)`` (thesis §4.2), the rate taken by finite differences of the
     offset. ``max_gap_s`` drops reference epochs that fall inside a longer gap of the solution.
+    Computed in blocks of :data:`EVAL_CHUNK` reference epochs (bounded temporaries).
     """
     t_sol = np.asarray(solution["t"], dtype=float)
     if len(t_sol) == 0 or np.any(np.diff(t_sol) <= 0):
@@ -167,34 +171,48 @@ def errors_vs_reference(
     keep &= np.isfinite(reference["lat"]) & np.isfinite(reference["lon"]) & np.isfinite(reference["h"])
     if not keep.any():
         raise InputError("no reference epoch inside the solution time span", where="reference")
-    ref = {k: np.asarray(v)[keep] for k, v in reference.items()}
-    t = ref["t"]
+    rows = np.flatnonzero(keep)
+    t = t_ref[rows]
+    lever = None if lever_arm_b is None else np.asarray(lever_arm_b, dtype=float)
+    out = {"pos_enu": np.empty((len(t), 3)), "vel_enu": np.empty((len(t), 3)), "att": np.empty((len(t), 3))}
+    for name in ("sigma_pos_enu", "sigma_v_enu", "sigma_rph", "corr_pos_enu", "corr_v_enu", "corr_rph"):
+        if name in solution or name.startswith("sigma"):  # interpolated at the solution's precision (float32 σ's)
+            dtype = np.float32 if name in solution and np.asarray(solution[name]).dtype == np.float32 else float
+            out[name] = np.empty((len(t), 3), dtype)
+    for a in range(0, len(t), EVAL_CHUNK):
+        b = min(a + EVAL_CHUNK, len(t))
+        # the solution rows around these epochs, two more each side (the central differences of the lever rate)
+        lo = max(0, int(np.searchsorted(t_sol, t[a], side="right")) - 3)
+        hi = min(len(t_sol), int(np.searchsorted(t_sol, t[b - 1], side="left")) + 3)
+        sol = {k: v[lo:hi] for k, v in solution.items() if np.ndim(v) and len(v) == len(t_sol)}
+        ref = {k: np.asarray(reference[k])[rows[a:b]] for k in ("lat", "lon", "h", "v_enu", "roll", "pitch", "heading")}
+        for name, block in _errors_block(sol, ref, t[a:b], lever).items():
+            if name in out:
+                out[name][a:b] = block
+    return ErrorSeries(t=t, t_start=float(t_sol[0]), corr_pos_enu=out.pop("corr_pos_enu", None),
+                       corr_v_enu=out.pop("corr_v_enu", None), corr_rph=out.pop("corr_rph", None), **out)
 
-    offset_e = _lever_offset_e(solution, None if lever_arm_b is None else np.asarray(lever_arm_b, dtype=float))
+
+def _errors_block(solution: Columns, ref: Columns, t: np.ndarray, lever_arm_b: np.ndarray | None) -> dict:
+    """:func:`errors_vs_reference` for reference epochs ``t`` inside the span of the solution rows given."""
+    t_sol = np.asarray(solution["t"], dtype=float)
+    offset_e = _lever_offset_e(solution, lever_arm_b)
     rate_e = np.gradient(offset_e, t_sol, axis=0) if len(t_sol) > 1 else np.zeros_like(offset_e)
     r_sol_e = geodetic_to_ecef(solution["lat"], solution["lon"], solution["h"]) + offset_e
     v_sol_e = _rotate(C_l_e(solution["lat"], solution["lon"]), solution["v_enu"]) + rate_e
-
     C_e_l_ref = C_e_l(ref["lat"], ref["lon"])
     d_e = interp_columns(t, t_sol, r_sol_e) - geodetic_to_ecef(ref["lat"], ref["lon"], ref["h"])
-    pos_enu = _rotate(C_e_l_ref, d_e)  # eq. 2.18: delta r_l = C_e_l delta r_e
-    vel_enu = _rotate(C_e_l_ref, interp_columns(t, t_sol, v_sol_e)) - ref["v_enu"]
-    att = np.column_stack(
-        [wrap_pi(interp_angle(t, t_sol, solution[k]) - np.asarray(ref[k], float)) for k in ("roll", "pitch", "heading")]
-    )
-    return ErrorSeries(
-        t=t,
-        pos_enu=pos_enu,
-        vel_enu=vel_enu,
-        att=att,
-        sigma_pos_enu=_sigma(solution, "sigma_pos_enu", t, t_sol),
-        sigma_v_enu=_sigma(solution, "sigma_v_enu", t, t_sol),
-        sigma_rph=_sigma(solution, "sigma_rph", t, t_sol),
-        t_start=float(t_sol[0]),
-        corr_pos_enu=_corr(solution, "corr_pos_enu", t, t_sol),
-        corr_v_enu=_corr(solution, "corr_v_enu", t, t_sol),
-        corr_rph=_corr(solution, "corr_rph", t, t_sol),
-    )
+    out = {
+        "pos_enu": _rotate(C_e_l_ref, d_e),  # eq. 2.18: delta r_l = C_e_l delta r_e
+        "vel_enu": _rotate(C_e_l_ref, interp_columns(t, t_sol, v_sol_e)) - ref["v_enu"],
+        "att": np.column_stack([wrap_pi(interp_angle(t, t_sol, solution[k]) - np.asarray(ref[k], float))
+                                for k in ("roll", "pitch", "heading")]),
+    }
+    for name in ("sigma_pos_enu", "sigma_v_enu", "sigma_rph"):
+        out[name] = _sigma(solution, name, t, t_sol)
+    for name in ("corr_pos_enu", "corr_v_enu", "corr_rph"):
+        out[name] = _corr(solution, name, t, t_sol)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,20 +295,13 @@ def window_horizontal_rms(errors: ErrorSeries | None, windows: Iterable[Sequence
     return out
 
 
-def visibility_windows_report(visibility, errors: ErrorSeries | None, smoothed: ErrorSeries | None,
-                              t0: float) -> list[dict]:
-    """``report.visibility_windows``: each ``gnss.visibility`` window with the horizontal RMS of
-    the forward solution (and of the smoothed one when given) against the reference inside it."""
+def visibility_windows_report(visibility, errors: ErrorSeries | None, t0: float) -> list[dict]:
+    """``report.visibility_windows``: each ``gnss.visibility`` window with the horizontal RMS of a
+    solution (its ``errors``) against the reference inside it."""
     wins = [(t0 + w.start_s, t0 + w.end_s) for w in visibility]
-    fwd = window_horizontal_rms(errors, wins)
-    out = []
-    for k, w in enumerate(visibility):
-        row = {"start_s": w.start_s, "end_s": w.end_s, "max_satellites": w.max_satellites,
-               "horizontal_rms_m": fwd[k]}
-        if smoothed is not None:
-            row["horizontal_rms_smoothed_m"] = window_horizontal_rms(smoothed, [wins[k]])[0]
-        out.append(row)
-    return out
+    rms_m = window_horizontal_rms(errors, wins)
+    return [{"start_s": w.start_s, "end_s": w.end_s, "max_satellites": w.max_satellites, "horizontal_rms_m": rms_m[k]}
+            for k, w in enumerate(visibility)]
 
 
 def outage_drift_rms(drifts: Sequence[OutageDrift]) -> float:
@@ -330,13 +341,18 @@ def nees_from_sigma(err: np.ndarray, sigma: np.ndarray, corr: np.ndarray | None 
     A diagonal NEES of correlated errors is not chi2(dof) distributed: pass ``corr`` when the
     filter's covariance has off-diagonal terms (e.g. roll/heading after a turn).
     """
-    sigma = np.where(np.asarray(sigma, dtype=float) > 0, sigma, np.nan)
-    cov = sigma[..., :, None] ** 2 * np.eye(sigma.shape[-1])
-    if corr is not None:
-        corr = np.asarray(corr, dtype=float)
-        for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
-            cov[:, i, j] = cov[:, j, i] = corr[:, k] * sigma[:, i] * sigma[:, j]
-    return nees(err, cov)
+    out = np.empty(len(err))
+    for a in range(0, len(err), NEES_CHUNK):  # covariances built a block at a time (memory)
+        sl = slice(a, a + NEES_CHUNK)
+        sig = np.asarray(sigma[sl], dtype=float)
+        sig = np.where(sig > 0, sig, np.nan)
+        cov = sig[..., :, None] ** 2 * np.eye(sig.shape[-1])
+        if corr is not None:
+            c = np.asarray(corr[sl], dtype=float)
+            for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+                cov[:, i, j] = cov[:, j, i] = c[:, k] * sig[:, i] * sig[:, j]
+        out[sl] = nees(err[sl], cov)
+    return out
 
 
 @dataclass(frozen=True)

@@ -195,9 +195,16 @@ def build_report(
         stats = innovation_stats(innovations, skip_s, errors.t_start if len(errors) else None)
         report["innovations"] = stats
         report["gating"] = _gating(stats)
+    return complete_report(report, timing, extra)
+
+
+def complete_report(report: dict, timing: Mapping, extra: Mapping | None = None) -> dict:
+    """Set a report's ``timing`` block and add the ``extra`` top-level keys (which may not replace
+    the ones :func:`build_report` made): a run reports its timing once everything is done."""
     clash = sorted(set(report) & set(extra or {}))
     if clash:
         raise ValueError(f"extra would replace report keys {clash}")
+    report["timing"] = _timing_block(timing)
     report.update(extra or {})
     return to_json_safe(report)  # type: ignore[return-value]
 
