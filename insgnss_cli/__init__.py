@@ -17,4 +17,8 @@ Conventions (docs/conventions.md), used by every module:
 
 __version__ = "0.1.0"
 
+from insgnss_cli import numba_cache as _numba_cache  # noqa: E402  (before any module imports numba)
+
+_numba_cache.configure()
+
 GPS_WEEK_S = 604800.0

@@ -1,5 +1,8 @@
 """Compile the numba kernels once per install (``python -m insgnss_cli.warmup``; ``make venv`` runs it).
 
+The kernels go to a cache folder keyed by the package sources (numba_cache.py), so after an update
+the first run (or this step) compiles afresh instead of running stale code.
+
 numba compiles each kernel on its first call and keeps the machine code in its on-disk cache;
 without this step the first ``insgnss process`` after an install spends most of its time
 compiling. The warm-up runs the real commands on a 40 s simulated drive in a temporary folder —
@@ -68,6 +71,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="insgnss-warmup-") as tmp:
         steps = warm(Path(tmp))
     print(f"compiled in {time.perf_counter() - t0:.0f} s ({', '.join(steps)})", flush=True)
+    from insgnss_cli.numba_cache import OWNED, prune
+
+    for folder in OWNED:  # kernels of other source versions are never used again
+        for old in prune(folder):
+            print(f"removed the kernels of another source version: {old}", flush=True)
 
 
 if __name__ == "__main__":
