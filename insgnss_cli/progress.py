@@ -27,7 +27,7 @@ def stderr_is_tty(stream: TextIO | None = None) -> bool:
 
 def kernels_cached() -> bool:
     """True when numba's on-disk cache holds the filter kernel (``kernels.propagate``) for this
-    source: its index file (``estimation/__pycache__/kernels.propagate-<line>.py<ver>.nbi``) exists
+    source: its index file (``kernels.propagate-<line>.py<ver>.nbi`` in the folder of numba_cache.py) exists
     and matches the source file's stamp. Unknown (numba internals changed) counts as cached."""
     try:
         from insgnss_cli.estimation import kernels

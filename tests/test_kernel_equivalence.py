@@ -97,7 +97,7 @@ def test_structured_covariance_step_equals_the_dense_products(states, coupling, 
         acc = np.concatenate((rng.normal(0.0, 0.5, 3), rng.normal(0.0, 3.0, 3) + [0.0, 0.0, 9.8])) * dt
         P, Phi_acc = _covariance(rng, L.n), rng.standard_normal((L.n, L.n))
         P_ref, Phi_acc_ref, _, _ = _dense_step(P, Phi_acc, L, nav, acc, dt)
-        kernels._propagate_cov(P, scratch, off, nav, acc, dt, proc, Phi_acc)
+        kernels._propagate_cov(P, scratch, off, nav, acc, dt, proc, Phi_acc, np.zeros((0, 0)))
         _assert_cov_close(P, P_ref, 1e-13)
         assert np.array_equal(P, P.T)
         np.testing.assert_allclose(Phi_acc, Phi_acc_ref, rtol=0, atol=1e-13 * np.abs(Phi_acc_ref).max())
@@ -107,7 +107,7 @@ def test_structured_covariance_step_equals_the_dense_products(states, coupling, 
     for _ in range(500):
         acc = np.concatenate((rng.normal(0.0, 0.5, 3), rng.normal(0.0, 3.0, 3) + [0.0, 0.0, 9.8])) * COV_DT
         P_ref, _, _, _ = _dense_step(P_ref, np.eye(L.n), L, nav, acc, COV_DT)
-        kernels._propagate_cov(P, scratch, off, nav, acc, COV_DT, proc, np.zeros((0, 0)))
+        kernels._propagate_cov(P, scratch, off, nav, acc, COV_DT, proc, np.zeros((0, 0)), np.zeros((0, 0)))
     _assert_cov_close(P, P_ref, 1e-11)
 
 
@@ -147,7 +147,8 @@ def test_propagate_equals_a_dense_numpy_reimplementation(states, coupling, kw):
     outs = (np.zeros(1), np.zeros((1, 10)), np.zeros((1, L.n), np.float32), np.zeros((1, 3, 3, 3), np.float32),
             np.zeros((1, 18), np.float32))
     for t_stop in t_stops:
-        kernels.propagate(t, dth, dv, t_stop, nav, prev, sens, P, off, proc, COV_DT, cur, acc, 1 << 62, *outs, phi)
+        kernels.propagate(t, dth, dv, t_stop, nav, prev, sens, P, off, proc, COV_DT, cur, acc, 1 << 62, *outs, phi,
+                          np.zeros((0, 0)))
 
     r_nav, r_prev, r_P, r_phi, r_acc = nav0.copy(), np.zeros(6), P0.copy(), np.eye(L.n), np.zeros(6)
     t_cur, cov_dt, k = t[0], 0.0, 1
@@ -178,6 +179,39 @@ def test_propagate_equals_a_dense_numpy_reimplementation(states, coupling, kw):
     np.testing.assert_allclose(prev, r_prev, rtol=1e-12, atol=1e-18)
     _assert_cov_close(P, r_P, 1e-12)
     np.testing.assert_allclose(phi, r_phi, rtol=0, atol=1e-12 * np.abs(r_phi).max())
+
+
+def test_process_noise_accumulated_in_the_same_pass_equals_its_own_propagation():
+    """The UKF's step noise: ``q_acc`` propagated beside P (one mechanization) equals a zero
+    covariance propagated on its own along a copy of the trajectory (the former second pass),
+    bit for bit; P is the same with or without it."""
+    L = layout(29, "tc")
+    rng = np.random.default_rng(3)
+    t = np.arange(301) * DT_IMU
+    dth = rng.normal(0.0, 0.3, (301, 3)) * DT_IMU
+    dv = (rng.normal(0.0, 2.0, (301, 3)) + [0.0, 0.0, 9.8]) * DT_IMU
+    sens, off, proc = np.zeros(18), L.offsets(), NOISE.params()
+    nav0, P0 = _nav(rng), _covariance(rng, L.n)
+    outs = (np.zeros(1), np.zeros((1, 10)), np.zeros((1, L.n), np.float32), np.zeros((1, 3, 3, 3), np.float32),
+            np.zeros((1, 18), np.float32))
+    none = np.zeros((0, 0))
+
+    def run(P, q_acc):
+        nav, prev, cur, acc = nav0.copy(), np.zeros(6), np.zeros(kernels.N_CUR), np.zeros(6)
+        cur[kernels.C_K], cur[kernels.C_T] = 1, t[0]
+        for t_stop in (0.7777, t[-1]):
+            kernels.propagate(t, dth, dv, t_stop, nav, prev, sens, P, off, proc, COV_DT, cur, acc, 1 << 62, *outs,
+                              none, q_acc)
+        return nav
+
+    P_with, Q_with = P0.copy(), np.zeros((L.n, L.n))
+    run(P_with, Q_with)
+    P_alone, Q_alone = P0.copy(), np.zeros((L.n, L.n))
+    run(P_alone, none)
+    run(Q_alone, none)
+    np.testing.assert_array_equal(P_with, P_alone)
+    np.testing.assert_array_equal(Q_with, Q_alone)
+    assert np.all(np.diag(Q_with)[L["vel"]] > 0)
 
 
 def _geodetic_with_angles(r: np.ndarray):

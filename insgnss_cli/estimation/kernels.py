@@ -147,11 +147,27 @@ def _times_phi_t_into(P: np.ndarray, A: np.ndarray, M: np.ndarray, cols: np.ndar
 
 
 @njit(cache=True)
+def _sandwich(X: np.ndarray, A: np.ndarray, M: np.ndarray, cols: np.ndarray, cnt: np.ndarray, Qc: np.ndarray,
+              dt: float) -> None:
+    """X ← Φ X Φᵀ + Qd in place. Qd = (Φ Q_c Φᵀ + Q_c)Δt/2 (eq. 3.9) with Q_c diagonal, so
+    Φ X Φᵀ + Qd = Φ (X + Q_cΔt/2) Φᵀ + Q_cΔt/2 (``A``: work array)."""
+    n = X.shape[0]
+    for i in range(n):
+        X[i, i] += 0.5 * dt * Qc[i, i]
+    _phi_times_into(A, M, cols, cnt, X)
+    _times_phi_t_into(X, A, M, cols, cnt)
+    for i in range(n):
+        X[i, i] += 0.5 * dt * Qc[i, i]
+
+
+@njit(cache=True)
 def _propagate_cov(P: np.ndarray, scratch: tuple, off: np.ndarray, nav: np.ndarray, acc: np.ndarray, dt: float,
-                   proc: np.ndarray, phi_acc: np.ndarray) -> None:
+                   proc: np.ndarray, phi_acc: np.ndarray, q_acc: np.ndarray) -> None:
     """P ← Φ P Φᵀ + Qd over one covariance step (eqs. 3.7, 3.9; :func:`process.discretize`) with the
-    products over the nonzeros of M = Φ − I; Φ also accumulated into ``phi_acc`` when it is n×n (the
-    smoother's transition between nodes; a 0×0 array when not smoothing). ``scratch``: :func:`_cov_scratch`."""
+    products over the nonzeros of M = Φ − I. When n×n (else 0×0 arrays): Φ also accumulated into
+    ``phi_acc`` (the smoother's transition between nodes) and ``q_acc`` ← Φ q_acc Φᵀ + Qd, the
+    process noise accumulated since it was zero (the UKF's step noise), on the same Φ and Qd.
+    ``scratch``: :func:`_cov_scratch`."""
     F, Qc, M, A, cols, cnt, rates = scratch
     n = P.shape[0]
     for i in range(6):
@@ -159,13 +175,9 @@ def _propagate_cov(P: np.ndarray, scratch: tuple, off: np.ndarray, nav: np.ndarr
     error_dynamics(F, Qc, off, nav[0:3], quat_to_dcm(nav[6:10]), rates[3:6], rates[0:3], proc)
     transition_offset_into(M, F, dt, cols, cnt)
     nonzero_columns(M, cols, cnt)
-    # Qd = (Φ Q_c Φᵀ + Q_c)Δt/2 (eq. 3.9) with Q_c diagonal: Φ P Φᵀ + Qd = Φ (P + Q_cΔt/2) Φᵀ + Q_cΔt/2
-    for i in range(n):
-        P[i, i] += 0.5 * dt * Qc[i, i]
-    _phi_times_into(A, M, cols, cnt, P)
-    _times_phi_t_into(P, A, M, cols, cnt)
-    for i in range(n):
-        P[i, i] += 0.5 * dt * Qc[i, i]
+    _sandwich(P, A, M, cols, cnt, Qc, dt)
+    if q_acc.shape[0] == n:
+        _sandwich(q_acc, A, M, cols, cnt, Qc, dt)
     if phi_acc.shape[0] == n:
         _phi_times_into(A, M, cols, cnt, phi_acc)
         phi_acc[:, :] = A
@@ -177,10 +189,11 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
               prev: np.ndarray, sens: np.ndarray, P: np.ndarray, off: np.ndarray, proc: np.ndarray,
               cov_dt: float, cur: np.ndarray, acc: np.ndarray, out_every: int, out_t: np.ndarray,
               out_nav: np.ndarray, out_pdiag: np.ndarray, out_pblk: np.ndarray, out_sens: np.ndarray,
-              phi_acc: np.ndarray) -> None:
+              phi_acc: np.ndarray, q_acc: np.ndarray) -> None:
     """Advance the INS and P from the cursor to ``t_stop`` (or the last sample), writing an output
     row at every ``out_every``-th IMU sample (state, diag(P), the pos/vel/att 3×3 blocks of P);
-    Φ accumulates into ``phi_acc`` (see :func:`_propagate_cov`)."""
+    Φ accumulates into ``phi_acc`` and the step's process noise into ``q_acc`` (see
+    :func:`_propagate_cov`; 0×0 arrays when not wanted)."""
     n = P.shape[0]
     scratch = _cov_scratch(n)
     work = np.empty(6)
@@ -205,7 +218,7 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
             break
         cur[C_FRAC] = 0.0
         if cur[C_COV_DT] >= cov_dt:
-            _propagate_cov(P, scratch, off, nav, acc, cur[C_COV_DT], proc, phi_acc)
+            _propagate_cov(P, scratch, off, nav, acc, cur[C_COV_DT], proc, phi_acc, q_acc)
             cur[C_COV_DT] = 0.0
         if k % out_every == 0:
             row = int(cur[C_OUT])
@@ -224,5 +237,5 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
         k += 1
     cur[C_K] = k
     if cur[C_COV_DT] > 0.0:  # bring P to the stop time: a measurement update (or the end) follows
-        _propagate_cov(P, scratch, off, nav, acc, cur[C_COV_DT], proc, phi_acc)
+        _propagate_cov(P, scratch, off, nav, acc, cur[C_COV_DT], proc, phi_acc, q_acc)
         cur[C_COV_DT] = 0.0

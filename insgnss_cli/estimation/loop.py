@@ -107,8 +107,6 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     threads_used = 1  # most threads the sigma-point loop ran on
 
     sigma = SigmaPoints(ukf_weights(layout.n, *ukf), layout["att"]) if ukf is not None else None
-    dummy = (np.zeros(1), np.zeros((1, 10)), np.zeros((1, layout.n), np.float32), np.zeros((1, 3, 3, 3), np.float32),
-             np.zeros((1, 18), np.float32))
     nodes = NodeStore(layout.n, None if consider is None else ~consider, len(sens), len(epochs) + 1) if smooth else None
     no_phi = np.zeros((0, 0))
     phi = np.eye(layout.n) if smooth and sigma is None else no_phi  # EKF: Φ since the last node
@@ -117,26 +115,24 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
         nodes.add(t[k0], P, None, None)
         nodes.close(P, None, nav, sens, clock[:2])
 
-    def propagate(t_stop: float, nav_, prev_, P_, cur_, acc_, outputs, every, phi_=no_phi) -> None:
-        kernels.propagate(t, dtheta, dvel, t_stop, nav_, prev_, sens, P_, off, proc, s.cov_dt_s, cur_, acc_,
-                          every, *outputs, phi_)
+    def propagate(t_stop: float, phi_: np.ndarray = no_phi, q_: np.ndarray = no_phi) -> None:
+        kernels.propagate(t, dtheta, dvel, t_stop, nav, prev, sens, P, off, proc, s.cov_dt_s, cur, acc,
+                          s.out_every, out_t, out_nav, out_pdiag, out_pblk, out_sens, phi_, q_)
 
     def advance(t_stop: float) -> None:
         """EKF: mechanize and propagate P. UKF: also mechanize every sigma point (eqs 3.31–3.34)."""
         nonlocal threads_used
         t_from, k_next = cur[kernels.C_T], int(cur[kernels.C_K])
         if sigma is None or not np.isfinite(t_stop):
-            propagate(t_stop, nav, prev, P, cur, acc, (out_t, out_nav, out_pdiag, out_pblk, out_sens), s.out_every,
-                      phi)
+            propagate(t_stop, phi)
             if np.isfinite(t_stop):
                 clock[0] += clock[1] * (t_stop - t_from)  # receiver clock: bias integrates the drift
             return
         X = sigma.draw(P)
         navs, senss, clocks = candidates(nav, sens, clock, X, layout)
         prevs = np.tile(prev, (len(X), 1))
-        Q, nav_q, prev_q, cur_q, acc_q = np.zeros_like(P), nav.copy(), prev.copy(), cur.copy(), acc.copy()
-        propagate(t_stop, nav, prev, P, cur, acc, (out_t, out_nav, out_pdiag, out_pblk, out_sens), s.out_every)
-        propagate(t_stop, nav_q, prev_q, Q, cur_q, acc_q, dummy, 1 << 62)  # process noise accumulated over the step
+        Q = np.zeros_like(P)
+        propagate(t_stop, no_phi, Q)  # the nominal, its (output-row) P, and the process noise of the step in Q
         n_threads = threads.budget()
         if n_threads > 1:
             numba.set_num_threads(n_threads)
