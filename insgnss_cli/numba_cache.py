@@ -1,4 +1,5 @@
-"""Where numba keeps the compiled kernels: a folder per content of this package's sources.
+"""numba's runtime set-up: where it keeps the compiled kernels (a folder per content of this
+package's sources), and a light way through its BLAS check.
 
 numba checks a cached kernel against the time stamp of the file that defines it, not of the
 files whose functions it compiled in: after an update that changes ``nav/strapdown.py`` alone,
@@ -69,3 +70,31 @@ def prune(keep: Path) -> list[Path]:
                 shutil.rmtree(other, ignore_errors=True)
                 removed.append(other)
     return removed
+
+
+def preload_blas() -> bool:
+    """Load ``scipy.linalg.cython_blas`` by itself, before numba's first compiled call: numba checks
+    that BLAS exists by importing it, which runs all of ``scipy.linalg`` (0.24 s and 13 MB for a
+    command that needs only the BLAS entry points). The module is the same extension scipy would
+    load; when anything differs from this layout nothing is done and numba imports it as usual."""
+    if "scipy.linalg.cython_blas" in sys.modules:
+        return False
+    try:
+        import importlib.machinery
+
+        spec = importlib.util.find_spec("scipy")
+        if spec is None or spec.origin is None:
+            return False
+        found = sorted((Path(spec.origin).parent / "linalg").glob("cython_blas.*"))
+        found = [p for p in found if p.suffix in importlib.machinery.EXTENSION_SUFFIXES or
+                 any(p.name.endswith(sfx) for sfx in importlib.machinery.EXTENSION_SUFFIXES)]
+        if not found:
+            return False
+        name = "scipy.linalg.cython_blas"
+        loader = importlib.machinery.ExtensionFileLoader(name, str(found[0]))
+        module = importlib.util.module_from_spec(importlib.util.spec_from_file_location(name, found[0], loader=loader))
+        loader.exec_module(module)
+        sys.modules[name] = module
+        return True
+    except (ImportError, OSError):
+        return False

@@ -29,9 +29,11 @@ from insgnss_cli.estimation.tc import TcEpoch, TcSettings, tc_epochs, tc_innovat
 from insgnss_cli.gnss import corrections as corr
 from insgnss_cli.gnss.ephemeris import C_LIGHT
 from insgnss_cli.gnss.spp import SppConfig
+from insgnss_cli.nav.covariance import enu_sigmas_into
 from insgnss_cli.nav.earth import C_e_l, geodetic_to_ecef
 from insgnss_cli.nav.frames import euler_to_C_b_l
 from insgnss_cli.nav.strapdown import nav_outputs
+from insgnss_cli.numba_cache import preload_blas
 from insgnss_cli.output import Results, RunOutputs
 from insgnss_cli.rundir import run_folder
 from insgnss_cli.schema import SYSTEM_NAMES, SYSTEMS, make_group
@@ -468,6 +470,7 @@ def reference_for(cfg: Config, trial: Trial, rate_hz: float | None = None, t0: f
 def run(cfg: Config, config_text: str = "", progress=None) -> Results:
     """Run one configuration end to end and write its outputs."""
     wall0 = time.perf_counter()
+    preload_blas()  # before the first compiled call (numba_cache.py)
     trial = load_trial(cfg)
     t, dth, dv, imu_info = imu_in_body(trial, cfg)
     t0 = imu_info.get("trial_t0", float(t[0]))  # the trial's first IMU sample, also with a processing window
@@ -721,33 +724,6 @@ def _zupt_closure(layout, sigma_v: float, sigma_w: np.ndarray | None):
     return lambda nav, omega_b, clock, sens=None, f_b=None: zupt_model(nav, omega_b, layout, sigma_v, sigma_w)
 
 
-def _sigma_corr(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """1σ (N, 3) and correlation coefficients (ρ01, ρ02, ρ12) (N, 3) of covariances (N, 3, 3)."""
-    sig = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = np.stack([P[:, i, j] / (sig[:, i] * sig[:, j]) for i, j in ((0, 1), (0, 2), (1, 2))], axis=1)
-    return sig, np.nan_to_num(corr)
-
-
-def _enu_sigmas(blk: np.ndarray, lat: np.ndarray, lon: np.ndarray, heading: np.ndarray, pitch: np.ndarray):
-    """1σ and correlations of position and velocity in ENU and of roll/pitch/heading from the P
-    blocks (ECEF): ``((σ_pos, ρ_pos), (σ_vel, ρ_vel), (σ_rph, ρ_rph))``."""
-    C = C_e_l(lat, lon)
-    P_pos = C @ blk[:, 0] @ np.swapaxes(C, 1, 2)  # ENU covariances C P Cᵀ
-    P_vel = C @ blk[:, 1] @ np.swapaxes(C, 1, 2)
-    # ψ in the heading-aligned level frame h (x right, y forward, z up), ψ_h = R_l_h C ψ_e. With
-    # C_b_l = R_z(−heading) R_x(pitch) R_y(roll) and Ĉ = (I + [ψ×]) C, the Euler errors are
-    # d_roll = ψ_y / cos(pitch), d_pitch = ψ_x, d_heading = −ψ_z + tan(pitch) ψ_y (any roll).
-    ch, sh = np.cos(heading), np.sin(heading)
-    R_l_h = np.zeros((len(ch), 3, 3))
-    R_l_h[:, 0, 0], R_l_h[:, 0, 1], R_l_h[:, 1, 0], R_l_h[:, 1, 1], R_l_h[:, 2, 2] = ch, -sh, sh, ch, 1.0
-    E = np.zeros((len(ch), 3, 3))
-    E[:, 0, 1], E[:, 1, 0], E[:, 2, 1], E[:, 2, 2] = 1.0 / np.cos(pitch), 1.0, np.tan(pitch), -1.0
-    J = E @ R_l_h @ C
-    P_rph = J @ blk[:, 2] @ np.swapaxes(J, 1, 2)
-    return tuple(_sigma_corr(m) for m in (P_pos, P_vel, P_rph))
-
-
 def solution_columns(loop: LoopOutput, layout, windows: list, t0: float,
                      configured: dict | None = None) -> dict[str, np.ndarray]:
     """Filter output rows → the /solution columns (geodetic, ENU, Euler, σ's, sensor errors, and
@@ -756,15 +732,14 @@ def solution_columns(loop: LoopOutput, layout, windows: list, t0: float,
     m = len(loop.t)
     cols = {"t": loop.t, **{name: np.empty(m) for name in ("lat", "lon", "h", "roll", "pitch", "heading")}}
     cols["v_enu"] = np.empty((m, 3))
-    for name in ("sigma_pos_enu", "sigma_v_enu", "sigma_rph", "corr_pos_enu", "corr_v_enu", "corr_rph"):
-        cols[name] = np.empty((m, 3), np.float32)
+    sig, corr = np.empty((3, m, 3), np.float32), np.empty((3, m, 3), np.float32)  # position, velocity, attitude
     for sl in (slice(i, i + 20000) for i in range(0, m, 20000)):  # bounded temporaries
         no = nav_outputs(loop.nav[sl, 0:3], loop.nav[sl, 3:6], loop.nav[sl, 6:10])
         for name in ("lat", "lon", "h", "v_enu", "roll", "pitch", "heading"):
             cols[name][sl] = getattr(no, name)
-        (cols["sigma_pos_enu"][sl], cols["corr_pos_enu"][sl]), (cols["sigma_v_enu"][sl], cols["corr_v_enu"][sl]), \
-            (cols["sigma_rph"][sl], cols["corr_rph"][sl]) = _enu_sigmas(loop.pblk[sl].astype(float), no.lat, no.lon,
-                                                                      no.heading, no.pitch)
+        enu_sigmas_into(loop.pblk[sl].astype(float), no.lat, no.lon, no.heading, no.pitch, sig[:, sl], corr[:, sl])
+    for b, block in enumerate(("pos_enu", "v_enu", "rph")):
+        cols[f"sigma_{block}"], cols[f"corr_{block}"] = sig[b], corr[b]
     sens = loop.sens
     cols.update({
         "gyro_bias": sens[:, 3:6] + sens[:, 9:12], "accel_bias": sens[:, 0:3] + sens[:, 6:9],
