@@ -3,7 +3,8 @@
 The trial is simulated once into a cache folder (a city loop repeated for an hour). Each filter
 variant runs in its own process so that numba compilation (cached on disk after the first run)
 and peak memory are measured per variant; the first, compiling run is discarded. Prints data
-seconds, wall seconds, real-time factor and peak RSS. One core: ``NUMBA_NUM_THREADS=1``.
+seconds, wall seconds, real-time factor and peak RSS; each figure is the median of
+``INSGNSS_BENCH_REPEAT`` (3) runs. One core: ``NUMBA_NUM_THREADS=1``.
 """
 
 from __future__ import annotations
@@ -102,11 +103,26 @@ def bench_trial_multi(cache: Path) -> Path:
     return sim / "trial.h5"
 
 
+REPEAT = int(os.environ.get("INSGNSS_BENCH_REPEAT", "3"))
+
+
+def measured(*args, **kw) -> dict:
+    """:func:`run_variant` ``REPEAT`` times: the run of median whole-command time, with the range
+    (a shared 2-core machine varies by ±15 % from run to run)."""
+    runs = sorted((run_variant(*args, **kw) for _ in range(REPEAT)), key=lambda r: r["command_s"])
+    mid = dict(runs[len(runs) // 2])
+    mid["command_range_s"] = (runs[0]["command_s"], runs[-1]["command_s"])
+    mid["peak_rss_mb"] = max(r["peak_rss_mb"] for r in runs)
+    return mid
+
+
 def _print(label: str, r: dict) -> None:
     t = r["timing"]
+    lo, hi = r.get("command_range_s", (r["command_s"], r["command_s"]))
     print(f"process {label}: data {t['data_s']:.0f} s, filter loop {t['loop_s']:.2f} s, smoother "
-          f"{t['smoother_s']:.2f} s, run {t['wall_s']:.2f} s, whole command {r['command_s']:.2f} s = "
-          f"{t['data_s'] / r['command_s']:.0f}x real time, peak RSS {r['peak_rss_mb']:.0f} MB", flush=True)
+          f"{t['smoother_s']:.2f} s, run {t['wall_s']:.2f} s, whole command {r['command_s']:.2f} s "
+          f"(median of {REPEAT}, {lo:.2f}-{hi:.2f}) = {t['data_s'] / r['command_s']:.0f}x real time, "
+          f"peak RSS {r['peak_rss_mb']:.0f} MB", flush=True)
 
 
 def main() -> None:
@@ -117,22 +133,22 @@ def main() -> None:
     run_variant(multi, "ekf", "tc", 17, out)  # warm
     for smoother in (False, True):
         _print(f"EKF TC 17 states on 4 GNSS (+3 ISB, ~22 satellites/epoch; one core, "
-               f"{'with smoother' if smoother else 'forward only'})", run_variant(multi, "ekf", "tc", 17, out, 1,
-                                                                                 smoother))
+               f"{'with smoother' if smoother else 'forward only'})", measured(multi, "ekf", "tc", 17, out, 1,
+                                                                              smoother))
     ref200 = bench_trial(cache, 200.0)
     out = cache / "out_ekf_lc_15_ref200"
     run_variant(ref200, "ekf", "lc", 15, out)  # warm
     for smoother in (False, True):
         _print(f"EKF LC 15 states, 200 Hz reference (one core, {'with smoother' if smoother else 'forward only'})",
-               run_variant(ref200, "ekf", "lc", 15, out, 1, smoother))
+               measured(ref200, "ekf", "lc", 15, out, 1, smoother))
     for kind, coupling, states in VARIANTS:
         out = cache / f"out_{kind}_{coupling}_{states}"
         cores = os.cpu_count() or 1
         for threads in (1, cores) if kind == "ukf" and cores > 1 else (1,):
             run_variant(trial, kind, coupling, states, out, threads)  # compile / warm the numba cache
             on = "one core" if threads == 1 else f"{threads} threads"
-            fwd = run_variant(trial, kind, coupling, states, out, threads, smoother=False)
-            sm = run_variant(trial, kind, coupling, states, out, threads, smoother=True)
+            fwd = measured(trial, kind, coupling, states, out, threads, smoother=False)
+            sm = measured(trial, kind, coupling, states, out, threads, smoother=True)
             for label, r in (("forward only", fwd), ("with smoother", sm)):
                 _print(f"{kind.upper()} {coupling.upper()} {states} states ({on}, {label})", r)
             added = sm["timing"]["wall_s"] / fwd["timing"]["wall_s"] - 1.0

@@ -203,8 +203,8 @@ def read_groups(f: h5py.File) -> dict[str, Group]:
 
 class _LazyGroup(Group):
     """A trial group whose columns are read from the file on first use (:class:`Trial`): the
-    attributes, the dataset shapes and dtypes, the time column and the /gnss/epochs index columns
-    are read (and validated) when the trial is opened; the rest when the run asks for it."""
+    attributes and the dataset shapes and dtypes are read when the trial is opened (and the time
+    and observation-index columns, for the checks, then dropped); a column when it is first used."""
 
     def __init__(self, name: str, attrs: dict, shapes: dict[str, tuple], dtypes: dict[str, np.dtype],
                  loaded: dict[str, np.ndarray], path: Path) -> None:
@@ -219,7 +219,8 @@ class _LazyGroup(Group):
         return self._loaded
 
     def __len__(self) -> int:
-        return next(iter(self.shapes.values()))[0] if self.shapes else 0
+        shape = next(iter(self.shapes.values()), ())
+        return shape[0] if shape else 0
 
     def __getitem__(self, key: str) -> np.ndarray:
         if key not in self._loaded and key in self.shapes:
