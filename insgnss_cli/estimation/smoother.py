@@ -124,14 +124,19 @@ class ConsiderSplit:
 
     def __init__(self, consider: np.ndarray) -> None:
         self.e, self.c = np.flatnonzero(~consider), np.flatnonzero(consider)
-        self.perm = np.concatenate([self.e, self.c])
-        self.ne = len(self.e)
+        k = len(self.e)
+        # the index of each block, made once (the smoother takes blocks at every node): plain
+        # slices (views) when the estimated states come first, as in every layout of states.py
+        if np.array_equal(np.concatenate([self.e, self.c]), np.arange(len(consider))):
+            self.ee, self.ec, self.ce, self.cc = ((slice(0, k), slice(0, k)), (slice(0, k), slice(k, None)),
+                                                  (slice(k, None), slice(0, k)), (slice(k, None), slice(k, None)))
+        else:
+            self.ee, self.ec, self.ce, self.cc = (np.ix_(self.e, self.e), np.ix_(self.e, self.c),
+                                                  np.ix_(self.c, self.e), np.ix_(self.c, self.c))
 
     def blocks(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(P_ee, P_ec, P_cc) of P."""
-        Pp = P[np.ix_(self.perm, self.perm)]
-        k = self.ne
-        return Pp[:k, :k], Pp[:k, k:], Pp[k:, k:]
+        return P[self.ee], P[self.ec], P[self.cc]
 
     def split(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Consider decomposition P_ee = P0 + S P_cc Sᵀ with S = P_ec P_cc⁻¹ (the sensitivity of the
@@ -144,7 +149,7 @@ class ConsiderSplit:
     def embed(self, B_ee: np.ndarray, n: int) -> np.ndarray:
         """An n×n matrix with B_ee in the estimated rows/columns, zero elsewhere."""
         out = np.zeros((n, n))
-        out[np.ix_(self.e, self.e)] = B_ee
+        out[self.ee] = B_ee
         return out
 
 
@@ -159,9 +164,9 @@ def consider_gains(cross: np.ndarray, P_prior_next: np.ndarray, P_post: np.ndarr
       linearization): it carries that part's covariance (:func:`rts_backward`).
     """
     n = cross.shape[0]
-    e = split.e
-    G_m = smoother_gain(cross[np.ix_(e, e)], P_prior_next[np.ix_(e, e)])
-    phi_ee = np.linalg.solve(P_post, cross).T[np.ix_(e, e)]
+    ee = split.ee
+    G_m = smoother_gain(cross[ee], P_prior_next[ee])
+    phi_ee = np.linalg.solve(P_post, cross).T[ee]
     P0_post = split.split(P_post)[0]
     P0_prior = split.split(P_prior_next)[0]
     G0 = smoother_gain(P0_post @ phi_ee.T, P0_prior)
@@ -189,7 +194,6 @@ def rts_backward(G: np.ndarray, P_prior: np.ndarray, P_post: np.ndarray, dx: np.
     Ps[N - 1] = P_post[N - 1]
     split = ConsiderSplit(consider) if consider is not None and consider.any() else None
     if split is not None:
-        e, c = split.e, split.c
         P0s, Ss, _ = split.split(P_post[N - 1].astype(np.float64))
     for k in range(N - 2, -1, -1):
         g = G[k].astype(np.float64)
@@ -198,16 +202,16 @@ def rts_backward(G: np.ndarray, P_prior: np.ndarray, P_post: np.ndarray, dx: np.
         if split is None:
             p = post + g @ (Ps[k + 1] - P_prior[k + 1]) @ g.T
         else:
-            g_ee, g0 = g[np.ix_(e, e)], G0[k][np.ix_(e, e)].astype(np.float64)
+            g_ee, g0 = g[split.ee], G0[k][split.ee].astype(np.float64)
             P0_post, S_post, P_cc = split.split(post)
             P0_prior, S_prior, _ = split.split(P_prior[k + 1].astype(np.float64))
             Ss = S_post + g_ee @ (Ss - S_prior)
             P0s = P0_post + g0 @ (P0s - P0_prior) @ g0.T
             p = post.copy()
             SP = Ss @ P_cc
-            p[np.ix_(e, e)] = P0s + SP @ Ss.T
-            p[np.ix_(e, c)] = SP
-            p[np.ix_(c, e)] = SP.T
+            p[split.ee] = P0s + SP @ Ss.T
+            p[split.ec] = SP
+            p[split.ce] = SP.T
         Ps[k] = 0.5 * (p + p.T)
     return xs, Ps
 
