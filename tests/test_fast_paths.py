@@ -69,3 +69,18 @@ def test_triangular_solve_equals_the_general_solve():
     np.testing.assert_allclose(_solve_lower(L, B), np.linalg.solve(L, B), rtol=0, atol=1e-12)
     np.testing.assert_allclose(_solve_lower(L, B[:, 1:], transposed=True), np.linalg.solve(L.T, B[:, 1:]),
                                rtol=0, atol=1e-12)
+
+
+def test_spd_solve_equals_lu_and_falls_back_on_indefinite_matrices():
+    from insgnss_cli.estimation.ekf import spd_solve
+
+    rng = np.random.default_rng(8)
+    for m in (1, 6, 15, 21, 29):
+        A = rng.normal(size=(m, m))
+        A = A @ A.T + m * np.eye(m)
+        B = rng.normal(size=(m, 7))
+        np.testing.assert_allclose(spd_solve(A, B), np.linalg.solve(A, B), rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(spd_solve(A, B[:, 0]), np.linalg.solve(A, B[:, 0]), rtol=1e-10, atol=1e-12)
+    indefinite = np.diag([2.0, -1.0, 3.0])
+    b = np.array([1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(spd_solve(indefinite, b), np.linalg.solve(indefinite, b))

@@ -91,6 +91,39 @@ def _solve_lower(L: np.ndarray, B: np.ndarray, transposed: bool = False) -> np.n
     return X
 
 
+@njit(cache=True)
+def _cholesky_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(A⁻¹ B, True) by the Cholesky factor of a symmetric positive-definite A (m, m), or
+    (B, False) when a pivot is not positive (A not numerically positive definite)."""
+    m = A.shape[0]
+    L = np.zeros((m, m))
+    for j in range(m):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return B, False
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, m):
+            v = A[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / L[j, j]
+    return _solve_lower(L, _solve_lower(L, B), True), True
+
+
+def spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A⁻¹ B for a symmetric positive-definite A (covariances: the smoother's gains and consider
+    split) by a compiled Cholesky solve; numpy's LU solve when A is not numerically positive
+    definite. B (m,) or (m, k)."""
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    B2 = np.ascontiguousarray(np.reshape(B, (A.shape[0], -1)), dtype=np.float64)
+    X, ok = _cholesky_solve(A, B2)
+    if not ok:
+        return np.linalg.solve(A, B)
+    return X.reshape(np.shape(B))
+
+
 def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,
                  consider: np.ndarray | None = None) -> UpdateResult:
     """Kalman update (eqs 3.10–3.12; UKF eqs 3.37–3.40): gate on zᵀS⁻¹z, then P in place.

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from insgnss_cli.estimation.ekf import feedback_into
+from insgnss_cli.estimation.ekf import feedback_into, spd_solve
 
 
 class NodeStore:
@@ -115,7 +115,7 @@ class NodeStore:
 def smoother_gain(cross: np.ndarray, P_prior_next: np.ndarray) -> np.ndarray:
     """G_k = C_{k,k+1} (P⁻_{k+1})⁻¹ (Särkkä 2013 eq. 8.2; URTS: Särkkä 2008 eq. 15), by a solve:
     G = (P⁻⁻¹ Cᵀ)ᵀ (P⁻ symmetric)."""
-    return np.linalg.solve(0.5 * (P_prior_next + P_prior_next.T), cross.T).T
+    return spd_solve(0.5 * (P_prior_next + P_prior_next.T), cross.T).T
 
 
 class ConsiderSplit:
@@ -143,7 +143,7 @@ class ConsiderSplit:
         estimated states' error to the consider parameters) and P0 the Schur complement (the part
         the consider parameters do not explain): (P0, S, P_cc)."""
         P_ee, P_ec, P_cc = self.blocks(P)
-        S = np.linalg.solve(P_cc, P_ec.T).T
+        S = spd_solve(P_cc, P_ec.T).T
         return P_ee - S @ P_ec.T, S, P_cc
 
     def embed(self, B_ee: np.ndarray, n: int) -> np.ndarray:
@@ -166,7 +166,7 @@ def consider_gains(cross: np.ndarray, P_prior_next: np.ndarray, P_post: np.ndarr
     n = cross.shape[0]
     ee = split.ee
     G_m = smoother_gain(cross[ee], P_prior_next[ee])
-    phi_ee = np.linalg.solve(P_post, cross).T[ee]
+    phi_ee = spd_solve(P_post, cross).T[ee]
     P0_post = split.split(P_post)[0]
     P0_prior = split.split(P_prior_next)[0]
     G0 = smoother_gain(P0_post @ phi_ee.T, P0_prior)
