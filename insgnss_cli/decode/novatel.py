@@ -31,6 +31,7 @@ from insgnss_cli.decode.layouts import payload_dtype, payload_matrix, payload_re
 from insgnss_cli.decode.screen import MAX_DOPPLER_HZ, PSR_MAX_M, PSR_MIN_M
 from insgnss_cli.errors import InputError
 from insgnss_cli.gnss.subframes import decode_lnav
+from insgnss_cli.paths import check_input_file
 from insgnss_cli.schema import SYSTEMS, Group, make_group
 from insgnss_cli.timing import describe_gps_time, gps_time, monotonic_mask
 
@@ -157,12 +158,8 @@ class NovatelDecoder:
     # ---------------------------------------------------------------- files
     def add_file(self, path: Path) -> None:
         """Decode one file. Raises InputError for files that are not NovAtel logs at all."""
-        path = Path(path)
+        path = check_input_file(path, "NovAtel log file")
         where = str(path)
-        if path.is_dir():
-            raise InputError("is a directory, expected a NovAtel log file", where)
-        if not path.exists():
-            raise InputError("no such file", where)
         with open(path, "rb") as f:
             head = f.read(64)
         if not head:

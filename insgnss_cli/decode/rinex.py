@@ -220,6 +220,20 @@ def _digit(buf, i, e):
 
 
 @njit(cache=True)
+def _epoch_fields(buf, y0, y1, e, out):
+    """Year (columns y0..y1: 4 digits in RINEX 3, 2 in RINEX 2), then month, day, hour and minute
+    (3 columns each) and the seconds (11 columns, into ``out[0]``) of an epoch line; the same layout
+    after the year in both versions. Blank or bad integers are −999999; the seconds' status is
+    :func:`_num`'s."""
+    y = _int(buf, y0, y1, e, -999999)
+    mo = _int(buf, y1 + 1, y1 + 3, e, -999999)
+    d = _int(buf, y1 + 4, y1 + 6, e, -999999)
+    h = _int(buf, y1 + 7, y1 + 9, e, -999999)
+    mi = _int(buf, y1 + 10, y1 + 12, e, -999999)
+    return y, mo, d, h, mi, _num(buf, y1 + 12, y1 + 23, e, out, 0)
+
+
+@njit(cache=True)
 def _epoch_time(y, mo, d, h, mi, sec, offset):
     if mo < 1 or mo > 12 or d < 1 or d > 31 or h < 0 or h > 24 or mi < 0 or mi > 59 or not (0.0 <= sec < 62.0):
         return np.nan
@@ -304,12 +318,7 @@ def _scan_obs3(buf, ls, le, l0, l1, sys_of_char, ntypes, sig_fields, nsig, sig_g
         c = buf[s]
         if c == 62:  # '>'
             mode = 4
-            y = _int(buf, s + 2, s + 6, e, -999999)
-            mo = _int(buf, s + 7, s + 9, e, -999999)
-            d = _int(buf, s + 10, s + 12, e, -999999)
-            h = _int(buf, s + 13, s + 15, e, -999999)
-            mi = _int(buf, s + 16, s + 18, e, -999999)
-            st = _num(buf, s + 18, s + 29, e, vals, 0)
+            y, mo, d, h, mi, st = _epoch_fields(buf, s + 2, s + 6, e, vals)
             flag = _digit(buf, s + 31, e) if e > s + 31 else -1
             n = _int(buf, s + 32, s + 35, e, -999999)
             if flag >= 2 and flag <= 5 and n >= 0:  # event: the time tag may be blank
@@ -438,12 +447,7 @@ def _scan_obs2(buf, ls, le, l0, l1, sys_of_char, default_sys, ntypes, sig_fields
             code[li] = _ORPHAN
             li += 1
             continue
-        y = _int(buf, s + 1, s + 3, e, -999999)
-        mo = _int(buf, s + 4, s + 6, e, -999999)
-        d = _int(buf, s + 7, s + 9, e, -999999)
-        h = _int(buf, s + 10, s + 12, e, -999999)
-        mi = _int(buf, s + 13, s + 15, e, -999999)
-        st = _num(buf, s + 15, s + 26, e, tmp, 0)
+        y, mo, d, h, mi, st = _epoch_fields(buf, s + 1, s + 3, e, tmp)
         flag = buf[s + 28] - 48
         n = _int(buf, s + 29, s + 32, e, -999999)
         if min(y, mo, d, h, mi, n) < 0 or st != 0 or flag > 6 or n > 999:

@@ -34,6 +34,7 @@ from insgnss_cli import GPS_WEEK_S
 from insgnss_cli.errors import InputError
 from insgnss_cli.gnss import navbits
 from insgnss_cli.gnss.signals import carrier_frequencies_hz
+from insgnss_cli.paths import check_input_file
 from insgnss_cli.schema import SYSTEM_NAMES, SYSTEMS, Group, make_group
 from insgnss_cli.timing import monotonic_mask
 
@@ -223,12 +224,8 @@ def read_ubx(path: Path, week_hint: int | None = None) -> tuple[dict[str, Group]
     RXM-RAWX (otherwise the NAV-PVT UTC date is used). Raises InputError (``where`` = the path)
     when the file holds no UBX frame or nothing usable.
     """
-    path = Path(path)
+    path = check_input_file(path, "u-blox UBX log")
     where = str(path)
-    if path.is_dir():
-        raise InputError("is a directory, expected a u-blox UBX log", where)
-    if not path.exists():
-        raise InputError("no such file", where)
     buf = np.fromfile(path, dtype=np.uint8)
     if not len(buf):
         raise InputError("file is empty", where)
