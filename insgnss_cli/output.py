@@ -69,14 +69,19 @@ SMOOTHED_FIELDS = ("rms", "max", "p95", "outages", "outage_horizontal_drift_rms_
 QC_COLUMNS = ("t", "lat", "lon", "h", "roll", "pitch", "heading")
 
 
-def _evaluate(solution: dict, reference: dict | None, cfg: Config, t0: float, windows_abs: list):
-    """Errors against the reference (None without one or without overlap) and outage drifts."""
+def _evaluate(solution: dict, reference: dict | None, cfg: Config, t0: float, windows_abs: list,
+              warnings: list[str]):
+    """Errors against the reference (None without one or without overlap: said in ``warnings``)
+    and outage drifts."""
     errors = None
     if reference is not None:
         try:
             errors = errors_vs_reference(solution, reference, cfg.output.reference_lever_arm_m)
-        except InputError:
-            errors = None
+        except InputError as exc:
+            t = np.asarray(reference["t"], dtype=float)
+            span = f"reference {t[0]:.3f} … {t[-1]:.3f} s" if len(t) else "reference empty"
+            warnings.append(f"{exc} ({span}, solution {solution['t'][0]:.3f} … "
+                            f"{solution['t'][-1]:.3f} s GPS): no error statistics")
     return errors, (outage_drift(errors, windows_abs) if errors is not None else [])
 
 
@@ -92,6 +97,7 @@ class RunOutputs:
                  smoothing: bool) -> None:
         self.cfg, self.out, self.t0, self.layout, self.smoothing = cfg, Path(out), t0, layout, smoothing
         self.reference: dict | None = None
+        self.warnings: list[str] = []  # report.json warnings (what was dropped or doubted)
         self.windows_abs = [(t0 + a, t0 + b) for a, b in windows_s]
         self.filter_info = {"kind": cfg.filter.kind, "coupling": cfg.filter.coupling, "states": cfg.filter.states}
         if cfg.filter.kind == "ukf":
@@ -112,7 +118,7 @@ class RunOutputs:
     def add_smoothed(self, solution: dict) -> None:
         """Evaluate and write the smoothed solution (read back at :meth:`finish`)."""
         cfg = self.cfg
-        errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs)
+        errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs, self.warnings)
         self.file.write("solution", solution)
         s_report = build_report(self.filter_info, errors, drifts, {}, t0=self.t0, skip_s=cfg.output.skip_s)
         self.smoothed = {"report": {k: s_report[k] for k in SMOOTHED_FIELDS},
@@ -124,7 +130,7 @@ class RunOutputs:
         solution and its errors only where plots or the returned Results need them)."""
         cfg = self.cfg
         solution = self.forward["solution"] if not self.smoothing else self.file.read("forward")
-        errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs)
+        errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs, self.warnings)
         self.file.write_innovations(loop.innovations)
         innovations = loop.innovations if len(loop.innovations.get("t", [])) else None
         report = build_report(self.filter_info, errors, drifts, {}, t0=self.t0, skip_s=cfg.output.skip_s,
@@ -161,7 +167,8 @@ class RunOutputs:
             report["estimated"] = estimated
         report = complete_report(report, timing, {"alignment": alignment, "gnss": gnss_info, "imu": imu_info,
                                                   "update_counts": loop.gating, "updates": loop.updates,
-                                                  "trial": str(trial.path)})
+                                                  "trial": str(trial.path),
+                                                  "warnings": list(dict.fromkeys(self.warnings))})
         out = self.out
         files = [out / "solution.h5", *write_report(report, out)]
         if cfg.output.plots:

@@ -371,7 +371,7 @@ def reference_datum_offset(trial: Trial, cfg: Config, t0: float) -> np.ndarray:
     systems, signals, _ = gnss_choice(trial, cfg)
     obs = dict(trial["gnss/obs"].columns)
     spp = _spp_of(trial, obs, spp_config_for(cfg, systems, signals)).columns
-    ref = _reference_columns(cfg, trial, with_offset=False)
+    ref, _ = _reference_columns(cfg, trial, with_offset=False)  # its warnings come with the run's reference
     fix = spp["status"] < 4
     ts = spp["t"][fix]
     k = np.clip(np.searchsorted(ref["t"], ts), 1, len(ref["t"]) - 1)
@@ -389,18 +389,19 @@ def reference_datum_offset(trial: Trial, cfg: Config, t0: float) -> np.ndarray:
 REFERENCE_COLUMNS = ["t", "lat", "lon", "h", "v_enu", "roll", "pitch", "heading", "status"]
 
 
-def _reference_columns(cfg: Config, trial: Trial, with_offset: bool = True,
-                       rate_hz: float | None = None, t0: float | None = None) -> dict | None:
-    """The reference's columns: from the trial, a text file or another trial (``reference``), at
-    no more than ``rate_hz`` (:func:`reference_step`; a trial's reference is read thinned), then
-    the quality selection, MSL → ellipsoidal height and the datum offset of ``reference``."""
+def _reference_columns(cfg: Config, trial: Trial, with_offset: bool = True, rate_hz: float | None = None,
+                       t0: float | None = None) -> tuple[dict | None, list[str]]:
+    """The reference's columns and warnings: from the trial, a text file or another trial
+    (``reference``), at no more than ``rate_hz`` (:func:`reference_step`; a trial's reference is
+    read thinned), screened (:func:`screen_reference`), then the quality selection, MSL →
+    ellipsoidal height and the datum offset of ``reference``."""
     ref = cfg.reference
     path = ref.path if isinstance(ref, ReferenceCfg) else ref
     if path == "none":
-        return None
+        return None, []
     if path == "trial":
         if "reference" not in trial:
-            return None
+            return None, []
         cols = trial.read("reference", REFERENCE_COLUMNS, reference_step(trial["reference"]["t"], rate_hz))
     else:
         fmt = ref.format if isinstance(ref, ReferenceCfg) else getattr(ref, "format", None)
@@ -413,8 +414,9 @@ def _reference_columns(cfg: Config, trial: Trial, with_offset: bool = True,
             cols = other.read("reference", REFERENCE_COLUMNS, reference_step(other["reference"]["t"], rate_hz))
         step = reference_step(cols["t"], rate_hz)
         cols = {k: np.ascontiguousarray(v[::step]) for k, v in cols.items() if k in REFERENCE_COLUMNS}
+    cols, warnings = screen_reference(cols)
     if not isinstance(ref, ReferenceCfg):
-        return cols
+        return cols, warnings
     if ref.quality is not None:
         keep = np.isin(np.asarray(cols["status"]), ref.quality)
         if not keep.any():
@@ -429,7 +431,27 @@ def _reference_columns(cfg: Config, trial: Trial, with_offset: bool = True,
         from insgnss_cli.nav.earth import ecef_to_geodetic
 
         cols["lat"], cols["lon"], cols["h"] = ecef_to_geodetic(r)
-    return cols
+    return cols, warnings
+
+
+# a reference position outside these is a wrong unit or damaged data, not a place (rad, rad, m)
+REFERENCE_LIMITS = {"lat": math.pi / 2, "lon": 2 * math.pi, "h": (-1.0e3, 1.0e5)}
+
+
+def screen_reference(cols: dict) -> tuple[dict, list[str]]:
+    """Drop the reference epochs whose position is finite but outside :data:`REFERENCE_LIMITS`
+    (|lat| > 90°, |lon| > 360°, height outside −1 km … 100 km: degrees read as radians, a damaged
+    file), with a warning that counts them; NaN positions are the reference's own gaps and stay
+    (the evaluation leaves them out)."""
+    lat, lon, h = (np.asarray(cols[k], dtype=float) for k in ("lat", "lon", "h"))
+    lo, hi = REFERENCE_LIMITS["h"]
+    with np.errstate(invalid="ignore"):
+        bad = (np.abs(lat) > REFERENCE_LIMITS["lat"]) | (np.abs(lon) > REFERENCE_LIMITS["lon"]) | (h < lo) | (h > hi)
+    if not bad.any():
+        return cols, []
+    note = (f"reference: {int(bad.sum())} of {len(bad)} epochs with a position outside the physical range "
+            f"(|lat| ≤ 90°, |lon| ≤ 360°, height −1 … 100 km) dropped")
+    return {k: np.asarray(v)[~bad] for k, v in cols.items()}, [note]
 
 
 def reference_step(t: np.ndarray, rate_hz: float | None) -> int:
@@ -460,9 +482,10 @@ def geoid_undulation(trial: Trial, ref, cols: dict) -> float:
     return float(np.median(pos["h"][k[same]] - np.asarray(cols["h"])[same]))
 
 
-def reference_for(cfg: Config, trial: Trial, rate_hz: float | None = None, t0: float | None = None) -> dict | None:
-    """The run's reference (``reference``) at no more than ``rate_hz``; ``t0``: the trial's first
-    IMU time (default: read from the trial)."""
+def reference_for(cfg: Config, trial: Trial, rate_hz: float | None = None,
+                  t0: float | None = None) -> tuple[dict | None, list[str]]:
+    """The run's reference (``reference``) at no more than ``rate_hz``, and the warnings of its
+    screening; ``t0``: the trial's first IMU time (default: read from the trial)."""
     return _reference_columns(cfg, trial, rate_hz=rate_hz, t0=t0)
 
 
@@ -489,7 +512,8 @@ def run(cfg: Config, config_text: str = "", progress=None) -> Results:
     rate = cfg.output.rate_hz or imu_info["rate_hz"]
     # the reference is read after the filter loop (memory: the IMU samples are gone by then),
     # before it only when the alignment takes the initial state from it
-    reference = reference_for(cfg, trial, rate, t0) if cfg.alignment.mode == "reference" else None
+    reference, ref_warnings = (reference_for(cfg, trial, rate, t0) if cfg.alignment.mode == "reference"
+                               else (None, []))
     trial.release("imu")  # the run keeps the body-frame copies
     init = initialize(t, dth, dv, meas, reference, cfg.alignment, errors, layout, lever,
                       np.asarray(cfg.output.reference_lever_arm_m, dtype=float))
@@ -548,7 +572,10 @@ def run(cfg: Config, config_text: str = "", progress=None) -> Results:
                 smoother_s = time.perf_counter() - t_smooth
             data_s = float(loop.t[-1] - loop.t[0]) if len(loop.t) > 1 else 0.0
             loop.release_rows()
-            out.reference = reference if reference is not None else reference_for(cfg, trial, rate, t0)
+            if reference is None:
+                reference, ref_warnings = reference_for(cfg, trial, rate, t0)
+            out.reference = reference
+            out.warnings += ref_warnings
             trial.release("reference")  # the run keeps the thinned copy
             if smoothed is not None:
                 out.add_smoothed(smoothed)

@@ -212,6 +212,8 @@ def process(
     wall = t.get("command_s") or t["wall_s"]  # the whole command, start-up included
     console.print(f"wrote {res.out_dir}: {len(res.files)} files; {t['data_s']:.0f} s of data in {wall:.2f} s "
                   f"({t['data_s'] / wall:.0f}× real time; filter loop {t['loop_s']:.2f} s)", highlight=False)
+    for w in res.report.get("warnings", []):  # what the run dropped or doubted (report.json warnings)
+        err_console.print(f"[yellow]warning:[/yellow] {w}", highlight=False, soft_wrap=True)
     health = res.report["health"]
     if health["verdict"] != "ok":
         for m in health["messages"]:

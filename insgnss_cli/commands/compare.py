@@ -222,12 +222,12 @@ def comparison_plots(runs: list[Run], outcomes: list[Outcome], out_dir: Path) ->
         return [], ["the runs use different trials: no comparison plots"]
     first, report = ok[0][0].cfg, ok[0][1].report
     try:
-        reference = reference_for(first, load_trial(first))
+        reference, notes = reference_for(first, load_trial(first))
     except InputError as exc:
         return [], [f"no comparison plots: {exc}"]
     if reference is None:
         return [], ["no reference trajectory: no comparison plots"]
-    series, notes = {}, []
+    series = {}
     for r, o in ok:
         try:
             solution = load_solution(r.cfg.output.dir)

@@ -148,6 +148,10 @@ def report_schema() -> dict:
             "smoothed": {"type": "object", "description": "the same statistics for the smoothed solution",
                          "properties": run},
             "reference_available": {"type": "boolean"},
+            "warnings": {"type": "array", "items": {"type": "string"},
+                         "description": "what the run dropped or doubted (reference epochs outside the physical "
+                                        "range, a reference without an epoch in the solution span); the CLI prints "
+                                        "them as warning: lines"},
             "estimated": {
                 "type": "object",
                 "description": "filter.estimate: final value ± 1σ of each estimated parameter (from the smoothed "
