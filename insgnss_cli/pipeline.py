@@ -83,6 +83,12 @@ def imu_in_body(trial: Trial, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.n
                   "samples_cut": int((~cut).sum())}
         if len(t) < 100:
             raise InputError(f"only {len(t)} IMU samples inside the processing window", "processing")
+    bad = ~(np.isfinite(dth).all(axis=1) & np.isfinite(dv).all(axis=1))
+    if bad.any():  # a damaged trial (the decoders drop such samples): dropped, the gap bridged or refused below
+        k = int(np.argmax(bad))
+        window["warnings"] = [f"imu: {int(bad.sum())} samples with a non-finite increment dropped (first at "
+                              f"t = {t[k] - t[0]:.3f} s); the gap they leave is bridged or refused like any other"]
+        t, dth, dv = t[~bad], dth[~bad], dv[~bad]
     if len(t) < 100:
         raise InputError(f"only {len(t)} IMU samples", str(trial.path))
     if any(cfg.imu.mounting_rpy_deg):
@@ -95,7 +101,8 @@ def imu_in_body(trial: Trial, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.n
     big = gap[dt[gap] > MAX_BRIDGED_GAP_S]
     if big.size:
         k = int(big[0])
-        raise InputError(f"IMU gap of {dt[k]:.3f} s (nominal interval {nominal:.4f} s) cannot be bridged",
+        why = f" (left by {int(bad.sum())} samples with a non-finite increment)" if bad.any() else ""
+        raise InputError(f"IMU gap of {dt[k]:.3f} s{why} (nominal interval {nominal:.4f} s) cannot be bridged",
                          f"{trial.path} at t = {t[k] - t[0]:.3f} s")
     if gap.size:  # the sample after a short gap holds one interval: scale it to the gap (rate × gap)
         scale = dt[gap] / nominal
@@ -575,7 +582,7 @@ def run(cfg: Config, config_text: str = "", progress=None) -> Results:
             if reference is None:
                 reference, ref_warnings = reference_for(cfg, trial, rate, t0)
             out.reference = reference
-            out.warnings += ref_warnings
+            out.warnings += imu_info.get("warnings", []) + ref_warnings
             trial.release("reference")  # the run keeps the thinned copy
             if smoothed is not None:
                 out.add_smoothed(smoothed)

@@ -1,5 +1,6 @@
-"""A damaged reference in a valid trial file: absurd positions (a wrong unit) and a time column in
-milliseconds. The run works, says what it dropped or could not compare, and keeps the rest."""
+"""Damaged data in a valid trial file (written by another tool, or edited): absurd reference
+positions (a wrong unit), a reference time column in milliseconds, non-finite IMU increments. The
+run works, says what it dropped or could not compare and keeps the rest, or refuses in one line."""
 
 from __future__ import annotations
 
@@ -56,3 +57,25 @@ def test_reference_times_in_the_wrong_unit_are_said_not_silently_ignored(sample_
     assert code == 0 and not report["reference_available"]
     assert "warning: reference: no reference epoch inside the solution time span (reference 1" in err
     assert any("no error statistics" in w for w in report["warnings"])
+
+
+def _nan_imu(sample_trial, path, rows: slice):
+    shutil.copy(sample_trial, path)
+    with h5py.File(path, "a") as f:
+        d = f["imu/dtheta"][()]
+        d[rows] = np.nan
+        f["imu/dtheta"][...] = d
+    return path
+
+
+def test_a_non_finite_imu_sample_is_dropped_with_a_warning(sample_trial, tmp_path):
+    code, err, report = _process(_nan_imu(sample_trial, tmp_path / "n1.h5", slice(20000, 20001)), tmp_path / "out")
+    assert code == 0
+    assert "warning: imu: 1 samples with a non-finite increment dropped (first at t = 200.000 s)" in err
+    assert report["imu"]["bridged_gaps"] >= 1 and report["health"]["verdict"] == "ok"
+
+
+def test_non_finite_imu_samples_leaving_a_long_gap_are_refused_with_the_reason(sample_trial, tmp_path):
+    code, err, _ = _process(_nan_imu(sample_trial, tmp_path / "n20.h5", slice(20000, 20020)), tmp_path / "out")
+    assert code == 2 and err.count("\n") == 1
+    assert "IMU gap of 0.210 s (left by 20 samples with a non-finite increment)" in err
