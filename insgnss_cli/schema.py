@@ -179,6 +179,28 @@ GROUPS: dict[str, dict[str, Column]] = {
         "n_used_qzss": Column("i2", "QZSS satellites used", required=False),
         "isb_m": Column("f8", "m (GLONASS, Galileo, BeiDou, QZSS minus the reference clock)", 4, required=False),
     },
+    # ---- a base station's observations (RTK/PPK; insgnss convert --base): the rover's layout ----
+    "base/obs": {},  # the /gnss/obs columns (filled below)
+    "base/epochs": {},  # the /gnss/epochs columns (filled below)
+    # one row: the base antenna's reference point; attrs: source (given | rinex-header | rtcm-1005 |
+    # spp-average), and for an averaged SPP the epochs averaged and the scatter
+    "base/position": {
+        "r_e": Column("f8", "m", 3, "ecef"),
+        "sigma_m": Column("f8", "m (1 sigma per axis of the position's source; 0 when given)"),
+    },
+    # carrier-phase solution (insgnss rtk): RTKLIB's Q codes in status
+    "gnss/rtk": {
+        "t": Column("f8", "s GPS (rover epoch time tag)"),
+        "lat": Column("f8", "rad"),
+        "lon": Column("f8", "rad"),
+        "h": Column("f8", "m ellipsoidal"),
+        "v_enu": Column("f8", "m/s", 3, "enu", required=False),
+        "status": Column("u1", "RTKLIB Q: 1 fixed, 2 float, 4 DGPS, 5 single"),
+        "ns": Column("u1", "satellites used"),
+        "ratio": Column("f4", "1 (ambiguity ratio test; 0 when not fixed)"),
+        "sigma_enu": Column("f4", "m", 3, "enu"),
+        "age_s": Column("f4", "s (age of the base observations used)"),
+    },
     "reference": {
         **_NAV,
         "status": Column("i2", "INS status"),
@@ -228,6 +250,8 @@ GROUPS: dict[str, dict[str, Column]] = {
 
 
 GROUPS["forward"] = GROUPS["solution"]
+GROUPS["base/obs"] = GROUPS["gnss/obs"]
+GROUPS["base/epochs"] = GROUPS["gnss/epochs"]
 
 
 @dataclass
