@@ -186,10 +186,10 @@ class RunOutputs:
 
 
 def write_run_hash(cfg: Config, out: Path) -> Path:
-    """``run_hash.txt`` (:func:`batch.run_hash`: config content, input hashes, version) in the run
+    """``run_hash.txt`` (:func:`runhash.run_hash`: config content, input hashes, version) in the run
     folder, so that ``compare`` and ``score`` reuse a run of ``process`` with the same config
-    (:func:`batch.current_report`)."""
-    from insgnss_cli.commands.batch import RUN_HASH_FILE, run_hash
+    (:func:`runhash.current_report`)."""
+    from insgnss_cli.runhash import RUN_HASH_FILE, run_hash
 
     path = Path(out) / RUN_HASH_FILE
     path.write_text(run_hash(cfg) + "\n", encoding="utf-8")

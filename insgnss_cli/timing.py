@@ -14,6 +14,19 @@ from insgnss_cli import GPS_WEEK_S
 # 1970-01-01 to 1980-01-06 in seconds: converts "seconds since 1970 on the GPS scale" to GPS time.
 GPS_EPOCH_MINUS_UNIX_EPOCH_S = 315964800.0
 
+# GPS − UTC (s) from the given UTC date on (IERS Bulletin C).
+LEAP_SECONDS = (
+    ((1981, 7, 1), 1), ((1982, 7, 1), 2), ((1983, 7, 1), 3), ((1985, 7, 1), 4), ((1988, 1, 1), 5),
+    ((1990, 1, 1), 6), ((1991, 1, 1), 7), ((1992, 7, 1), 8), ((1993, 7, 1), 9), ((1994, 7, 1), 10),
+    ((1996, 1, 1), 11), ((1997, 7, 1), 12), ((1999, 1, 1), 13), ((2006, 1, 1), 14), ((2009, 1, 1), 15),
+    ((2012, 7, 1), 16), ((2015, 7, 1), 17), ((2017, 1, 1), 18),
+)  # fmt: skip
+
+
+def leap_seconds_on(y: int, m: int, d: int) -> int:
+    """GPS − UTC (s) on the UTC date y-m-d (:data:`LEAP_SECONDS`; 0 before 1981-07-01)."""
+    return max([v for date, v in LEAP_SECONDS if (y, m, d) >= date], default=0)
+
 
 def gps_time(week: np.ndarray | int, seconds_of_week: np.ndarray | float) -> np.ndarray:
     """GPS seconds since the GPS epoch from a full GPS week and seconds of week."""
@@ -28,16 +41,14 @@ def week_seconds(t_gps: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def gps_utc_offset_s(t_gps: float) -> int:
-    """GPS − UTC (leap seconds) at GPS time ``t_gps``, from the IERS table in decode/rinex.py."""
+    """GPS − UTC (leap seconds) at GPS time ``t_gps`` (:data:`LEAP_SECONDS`)."""
     import datetime
-
-    from insgnss_cli.decode.rinex import LEAP_SECONDS
 
     unix = float(t_gps) + GPS_EPOCH_MINUS_UNIX_EPOCH_S
     leap = 0
     for _ in range(2):  # the table is by UTC date: look up again with the first estimate removed
         d = datetime.datetime.fromtimestamp(unix - leap, datetime.timezone.utc).date()
-        leap = max([v for date, v in LEAP_SECONDS if (d.year, d.month, d.day) >= date], default=0)
+        leap = leap_seconds_on(d.year, d.month, d.day)
     return leap
 
 

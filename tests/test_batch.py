@@ -15,6 +15,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+from insgnss_cli import runhash
 from insgnss_cli.commands import batch, compare, score, sweep
 from insgnss_cli.commands.cli import app
 from insgnss_cli.config import load_config
@@ -93,18 +94,18 @@ def test_run_jobs_keeps_order_and_survives_a_bad_config(trial_h5, tmp_path):
     assert [o.name for o in outcomes] == ["a", "bad", "b"]
     assert [o.ok for o in outcomes] == [True, False, True]
     assert "gnss.pos_sigma_floor_m" in outcomes[1].error and "\n" not in outcomes[1].error
-    assert (tmp_path / "out" / "a" / batch.RUN_HASH_FILE).is_file()
+    assert (tmp_path / "out" / "a" / runhash.RUN_HASH_FILE).is_file()
 
 
 def test_run_hash_follows_config_and_input_content(tmp_path):
     trial = tmp_path / "t.h5"
     trial.write_bytes(b"one")
     cfg = batch.config_from_mapping({"trial": "t.h5"}, tmp_path, "cfg")
-    h = batch.run_hash(cfg)
-    assert batch.run_hash(batch.config_from_mapping({"trial": str(trial)}, tmp_path, "cfg")) == h
-    assert batch.run_hash(batch.config_from_mapping({"trial": "t.h5", "filter": {"states": 27}}, tmp_path, "c")) != h
+    h = runhash.run_hash(cfg)
+    assert runhash.run_hash(batch.config_from_mapping({"trial": str(trial)}, tmp_path, "cfg")) == h
+    assert runhash.run_hash(batch.config_from_mapping({"trial": "t.h5", "filter": {"states": 27}}, tmp_path, "c")) != h
     trial.write_bytes(b"two")
-    assert batch.run_hash(cfg) != h
+    assert runhash.run_hash(cfg) != h
 
 
 def test_workers_must_be_positive():

@@ -338,11 +338,11 @@ def _report_with_east(east: float) -> dict:
 
 
 def test_process_writes_the_run_hash_compare_checks(demo_run):
-    from insgnss_cli.commands import batch
+    from insgnss_cli import runhash
 
     cfg, res, _ = demo_run
-    assert (res.out_dir / "run_hash.txt").read_text().strip() == batch.run_hash(cfg)
-    assert batch.current_report(cfg) == json.loads((res.out_dir / "report.json").read_text())
+    assert (res.out_dir / "run_hash.txt").read_text().strip() == runhash.run_hash(cfg)
+    assert runhash.current_report(cfg) == json.loads((res.out_dir / "report.json").read_text())
 
 
 def test_report_json_validates_against_the_published_schema(demo_run):

@@ -20,9 +20,6 @@ After a successful run, ``output.dir/run_hash.txt`` holds :func:`run_hash` of th
 
 from __future__ import annotations
 
-import functools
-import hashlib
-import json
 import multiprocessing
 import os
 import sys
@@ -39,13 +36,11 @@ import yaml
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from insgnss_cli import __version__, threads
-from insgnss_cli.config import Config, TextSource, apply_overrides, resolve_paths
+from insgnss_cli import threads
+from insgnss_cli.config import Config, apply_overrides, resolve_paths
 from insgnss_cli.errors import InputError
-from insgnss_cli.store import sha256_file
+from insgnss_cli.runhash import RUN_HASH_FILE, run_hash
 from insgnss_cli.yamlio import parse_model
-
-RUN_HASH_FILE = "run_hash.txt"
 
 
 @dataclass(frozen=True)
@@ -87,61 +82,6 @@ def with_values(data: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
     """``data`` with dotted config keys set to values (:func:`apply_overrides`, each value written as YAML)."""
     return apply_overrides(data, [f"{k}={yaml.safe_dump(v, default_flow_style=True, width=1 << 30)}"
                                   for k, v in values.items()])
-
-
-def trial_files(cfg: Config) -> list[Path]:
-    """The trial file, or the source files of a trial given as sources."""
-    t = cfg.trial
-    if isinstance(t, Path):
-        return [t]
-    texts = [s.path for s in (t.imu_text, t.gnss_text, t.reference_file) if s is not None]
-    return [Path(p) for p in [*t.novatel, t.adis, *texts] if p is not None]
-
-
-def input_files(cfg: Config) -> list[Path]:
-    """Every file a run reads: :func:`trial_files` and a reference file, when one is configured."""
-    ref = cfg.reference
-    ref_file = ref.path if isinstance(ref, TextSource) else ref if isinstance(ref, Path) else None
-    return trial_files(cfg) + ([Path(ref_file)] if ref_file is not None else [])
-
-
-@functools.lru_cache(maxsize=256)
-def _sha256(path: str, mtime_ns: int, size: int) -> str:
-    return sha256_file(Path(path))
-
-
-def file_hashes(files: list[Path]) -> list[str]:
-    """SHA-256 of each file (remembered while its size and mtime stay); a missing file is an InputError."""
-    out = []
-    for p in files:
-        if not p.is_file():
-            raise InputError("no such file", str(p))
-        st = p.stat()
-        out.append(_sha256(str(p.resolve()), st.st_mtime_ns, st.st_size))
-    return out
-
-
-def run_hash(cfg: Config) -> str:
-    """Hash of what a run depends on: validated config content, input file hashes, insgnss version."""
-    payload = {
-        "insgnss": __version__,
-        "config": cfg.model_dump(mode="json", exclude={"compare"}),
-        "inputs": file_hashes(input_files(cfg)),
-    }
-    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
-
-
-def current_report(cfg: Config) -> dict | None:
-    """``output.dir/report.json`` when its stored run hash matches ``cfg`` and its inputs now, else None."""
-    out = cfg.output.dir
-    try:
-        stored = (out / RUN_HASH_FILE).read_text(encoding="utf-8").strip()
-        if stored != run_hash(cfg):
-            return None
-        with open(out / "report.json", encoding="utf-8") as f:
-            return json.load(f)
-    except (OSError, ValueError, InputError):
-        return None
 
 
 # ---------------------------------------------------------------------------------------------

@@ -6,7 +6,7 @@ config's ``filter.states`` do not fit, 15 ↔ 17 and 27 ↔ 29 are swapped. Colu
 the filter (``EKF LC 15``) plus the other matrix keys that vary; clashing names get the config's
 file name added.
 
-A run whose ``output.dir`` holds a report.json and a matching :func:`batch.run_hash` (config
+A run whose ``output.dir`` holds a report.json and a matching :func:`runhash.run_hash` (config
 content + input file hashes) is not run again. ``table.md`` / ``table.json`` (thesis Table 5.3
 layout, with outage drift and wall time: :func:`report.comparison_table`) go to the common parent
 folder of the runs' output dirs unless another folder is given, the overlay plots
@@ -25,20 +25,12 @@ from typing import Any
 import h5py
 from rich.console import Console
 
-from insgnss_cli.commands.batch import (
-    Job,
-    Outcome,
-    config_from_mapping,
-    current_report,
-    file_hashes,
-    run_jobs,
-    trial_files,
-    with_values,
-)
+from insgnss_cli.commands.batch import Job, Outcome, config_from_mapping, run_jobs, with_values
 from insgnss_cli.config import Config
 from insgnss_cli.errors import InputError
 from insgnss_cli.estimation.states import ALLOWED
 from insgnss_cli.evaluate.report import comparison_table, write_table
+from insgnss_cli.runhash import current_report, file_hashes, trial_files
 from insgnss_cli.store import read_groups
 
 FILTER_KEYS = ("filter.kind", "filter.coupling", "filter.states")

@@ -23,9 +23,9 @@ import h5py
 import numpy as np
 
 from insgnss_cli import GPS_WEEK_S, __version__
-from insgnss_cli.decode.text import LEAP_SECONDS
 from insgnss_cli.errors import InputError
 from insgnss_cli.store import _open, _read_attrs, atomic_path
+from insgnss_cli.timing import LEAP_SECONDS
 
 FORMATS = ("kml", "geojson", "pos", "csv")
 SOLUTIONS = ("forward", "smoothed")

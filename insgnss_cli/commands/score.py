@@ -36,10 +36,11 @@ from typing import Annotated
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 from rich.console import Console
 
-from insgnss_cli.commands.batch import Job, Outcome, run_jobs, trial_files, with_values
+from insgnss_cli.commands.batch import Job, Outcome, run_jobs, with_values
 from insgnss_cli.config import Config, TrialSources, resolve_paths
 from insgnss_cli.errors import InputError
 from insgnss_cli.evaluate.report import report_value, to_json_safe
+from insgnss_cli.runhash import trial_files
 from insgnss_cli.store import atomic_path
 from insgnss_cli.yamlio import load_model
 

@@ -4,8 +4,8 @@ Every grid point is the config with ``filter.kind`` forced to ``ukf`` and ``filt
 the point, run into ``output.dir/alpha_<a>_beta_<b>_kappa_<k>``. ``output.dir`` then gets
 ``table.md`` / ``table.json`` in the thesis Table 5.5 layout (rows: East/North position RMS,
 East/North velocity RMS, roll, pitch and heading RMS; one column per point, named ``α=0.5`` and
-``β=…``/``κ=…`` when those vary too), the best point by :data:`CRITERION`, each failed point with
-its error, and ``plots/sweep_alpha.png`` (each metric against α; one plot per (β, κ) pair when
+``β=…``/``κ=…`` when those vary too), the best point by :data:`evaluate.report.CRITERION`, each
+failed point with its error, and ``plots/sweep_alpha.png`` (each metric against α; one plot per (β, κ) pair when
 those vary, in ``plots/beta_<b>_kappa_<k>/``). A trial given as sources is converted once (into
 ``output.dir/.cache``) and read by every point.
 """
@@ -22,7 +22,7 @@ from rich.console import Console
 from insgnss_cli.commands.batch import Job, Outcome, run_jobs, with_values
 from insgnss_cli.config import Config
 from insgnss_cli.errors import InputError
-from insgnss_cli.evaluate.report import comparison_table, write_table
+from insgnss_cli.evaluate.report import CRITERION, best_column, comparison_table, write_table
 
 # Rows of Table 5.5 (thesis): dotted report.json metric keys, in the thesis order.
 TABLE_5_5 = (
@@ -33,11 +33,6 @@ TABLE_5_5 = (
     "rms.attitude_deg.roll",
     "rms.attitude_deg.pitch",
     "rms.attitude_deg.heading",
-)
-TIE_M = 1e-4  # horizontal RMS values closer than this (the table's 4 decimals) are a tie
-CRITERION = (
-    "smallest horizontal position RMS √(East² + North²); "
-    f"within {TIE_M * 1e3:g} mm of each other, the smallest heading RMS"
 )
 
 
@@ -136,21 +131,6 @@ def _select_rows(markdown: str, table: dict, keys: tuple[str, ...]) -> tuple[str
     rows = {line.split("|")[1].strip(): line for line in lines[2:]}
     body = [rows[m["label"]] for m in metrics.values()]
     return "\n".join([*lines[:2], *body]) + "\n", {**table, "rows": list(keys), "metrics": metrics}
-
-
-def best_column(table: dict) -> str | None:
-    """The column that wins by :data:`CRITERION` (None when no column has the values)."""
-    m = table["metrics"]
-    scored = []
-    for i, c in enumerate(table["columns"]):
-        e, n = m["rms.position_enu_m.east"]["values"][c], m["rms.position_enu_m.north"]["values"][c]
-        heading = m["rms.attitude_deg.heading"]["values"][c]
-        if e is not None and n is not None:
-            scored.append((math.hypot(e, n), math.inf if heading is None else heading, i, c))
-    if not scored:
-        return None
-    h_min = min(s[0] for s in scored)
-    return min((s for s in scored if s[0] - h_min <= TIE_M), key=lambda s: (s[1], s[2]))[3]
 
 
 def sweep_table(points: list[Point], outcomes: list[Outcome]) -> tuple[str, dict]:

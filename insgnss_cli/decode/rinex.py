@@ -74,19 +74,11 @@ from insgnss_cli.decode.sniff import is_crinex, sniff_rinex  # noqa: F401  (snif
 from insgnss_cli.errors import InputError
 from insgnss_cli.gnss.signals import carrier_frequency_hz
 from insgnss_cli.schema import NAV_SOURCES, SYSTEMS, Group, make_group
-from insgnss_cli.timing import monotonic_mask
+from insgnss_cli.timing import LEAP_SECONDS, leap_seconds_on, monotonic_mask
 
 GPS_EPOCH_DAYS = 722820  # datetime.date(1980, 1, 6).toordinal()
 BDT_GPS_WEEK = 1356  # BDT week 0 = GPS week 1356 (2006-01-01)
 BDT_GPS_S = 14.0  # GPS − BDT, s
-
-# GPS − UTC (s) from the given UTC date on (IERS Bulletin C).
-LEAP_SECONDS = [
-    ((1981, 7, 1), 1), ((1982, 7, 1), 2), ((1983, 7, 1), 3), ((1985, 7, 1), 4), ((1988, 1, 1), 5),
-    ((1990, 1, 1), 6), ((1991, 1, 1), 7), ((1992, 7, 1), 8), ((1993, 7, 1), 9), ((1994, 7, 1), 10),
-    ((1996, 1, 1), 11), ((1997, 7, 1), 12), ((1999, 1, 1), 13), ((2006, 1, 1), 14), ((2009, 1, 1), 15),
-    ((2012, 7, 1), 16), ((2015, 7, 1), 17), ((2017, 1, 1), 18),
-]  # fmt: skip
 
 # RINEX system letter → schema code, and the order systems are indexed in the compiled scans.
 SYS_LETTERS = "GRSECJI"
@@ -624,14 +616,6 @@ def _f(s: str, default: float = math.nan) -> float:
         return default
 
 
-def _leap_from_table(y: int, m: int, d: int) -> int:
-    n = 0
-    for date, v in LEAP_SECONDS:
-        if (y, m, d) >= date:
-            n = v
-    return n
-
-
 def _gps_seconds(y: int, mo: int, d: int, h: int, mi: int, sec: float) -> float:
     days = (calendar.timegm((y, mo, d, 0, 0, 0)) // 86400) + 719163 - GPS_EPOCH_DAYS
     return days * 86400.0 + h * 3600.0 + mi * 60.0 + sec
@@ -870,7 +854,7 @@ def _time_offset(hdr: _ObsHeader, report: dict) -> float:
         if hdr.leap is not None:
             leap = hdr.leap
         elif hdr.first_obs:
-            leap = _leap_from_table(*hdr.first_obs)
+            leap = leap_seconds_on(*hdr.first_obs)
         else:
             leap = LEAP_SECONDS[-1][1]
         report["leap_seconds_applied"] = leap
@@ -1207,7 +1191,7 @@ def _read_nav(lines: _Lines, path: Path, version: float, kind: str, sys_char: st
             skip("record with a non-numeric field", j)
             continue
         if sysc == "R":
-            lp = leap if leap is not None else _leap_from_table(y, mo, d)
+            lp = leap if leap is not None else leap_seconds_on(y, mo, d)
             row = _glonass_row(prn, t_epoch + lp, v)
             if row is None:
                 skip("record with a missing required field", j)

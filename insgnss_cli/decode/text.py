@@ -28,7 +28,7 @@ from insgnss_cli import GPS_WEEK_S
 from insgnss_cli.errors import InputError
 from insgnss_cli.nav.earth import C_e_l, ecef_to_geodetic
 from insgnss_cli.schema import Group, make_group
-from insgnss_cli.timing import GPS_EPOCH_MINUS_UNIX_EPOCH_S, gps_time, monotonic_mask
+from insgnss_cli.timing import GPS_EPOCH_MINUS_UNIX_EPOCH_S, LEAP_SECONDS, gps_time, monotonic_mask
 
 G0 = 9.80665  # standard gravity, m/s^2 (rtklibexplorer accelerations are in g)
 DEG = np.pi / 180.0
@@ -37,13 +37,6 @@ GAP_FACTOR = 2.0  # a gap is an interval longer than this × the median interval
 # KF-GINS forward-right-down → body right-forward-up: row i gives body axis i from FRD axes.
 C_FRD_TO_RFU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
-# GPS − UTC in seconds, from the UTC date each value took effect (IERS Bulletin C).
-LEAP_SECONDS = (
-    ((1981, 7, 1), 1), ((1982, 7, 1), 2), ((1983, 7, 1), 3), ((1985, 7, 1), 4), ((1988, 1, 1), 5),
-    ((1990, 1, 1), 6), ((1991, 1, 1), 7), ((1992, 7, 1), 8), ((1993, 7, 1), 9), ((1994, 7, 1), 10),
-    ((1996, 1, 1), 11), ((1997, 7, 1), 12), ((1999, 1, 1), 13), ((2006, 1, 1), 14), ((2009, 1, 1), 15),
-    ((2012, 7, 1), 16), ((2015, 7, 1), 17), ((2017, 1, 1), 18),
-)
 _TIME_SYSTEM_OFFSET_FROM_UTC_S = {"UTC": 0.0, "JST": 9 * 3600.0}
 
 IMU_TEXT_FORMATS = ("kf-gins", "rtklibexplorer")

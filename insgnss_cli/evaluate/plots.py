@@ -359,13 +359,13 @@ def plot_sweep(alpha_values: Sequence[float], table_json: Mapping, out_dir: str 
 
 def sweep_figure(alpha_values: Sequence[float], table_json: Mapping) -> Figure:
     """The figure of :func:`plot_sweep`: one axis per metric, the best point (``table_json["best"]``,
-    else :func:`sweep.best_column`) marked with a star on every axis."""
+    else :func:`report.best_column`) marked with a star on every axis."""
     columns = table_json["columns"]
     alpha = np.asarray(alpha_values, dtype=float)
     metrics = list(table_json["metrics"].values())
     best = (table_json.get("best") or {}).get("column")
     if best is None and "metrics" in table_json:
-        from insgnss_cli.commands.sweep import best_column
+        from insgnss_cli.evaluate.report import best_column
 
         try:
             best = best_column(table_json)

@@ -10,6 +10,7 @@ velocity, roll, pitch, heading), with Up position, Up velocity and 3D position a
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -83,6 +84,14 @@ FILTER_KEYS = ("kind", "coupling", "states")
 
 # ---------------------------------------------------------------------------------------------
 # JSON helpers
+
+
+# the best column of a sweep or comparison (sweep-alpha names it, its plot stars it)
+TIE_M = 1e-4  # horizontal RMS values closer than this (the table's 4 decimals) are a tie
+CRITERION = (
+    "smallest horizontal position RMS √(East² + North²); "
+    f"within {TIE_M * 1e3:g} mm of each other, the smallest heading RMS"
+)
 
 
 def to_json_safe(obj: object) -> object:
@@ -419,3 +428,18 @@ def rich_table(report: Mapping, which: str = "") -> Table:
     else:
         table.caption = "outage horizontal drift RMS — (no outages)"
     return table
+
+
+def best_column(table: dict) -> str | None:
+    """The column that wins by :data:`CRITERION` (None when no column has the values)."""
+    m = table["metrics"]
+    scored = []
+    for i, c in enumerate(table["columns"]):
+        e, n = m["rms.position_enu_m.east"]["values"][c], m["rms.position_enu_m.north"]["values"][c]
+        heading = m["rms.attitude_deg.heading"]["values"][c]
+        if e is not None and n is not None:
+            scored.append((math.hypot(e, n), math.inf if heading is None else heading, i, c))
+    if not scored:
+        return None
+    h_min = min(s[0] for s in scored)
+    return min((s for s in scored if s[0] - h_min <= TIE_M), key=lambda s: (s[1], s[2]))[3]

@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from insgnss_cli.decode.rinex import BDT_GPS_S, BDT_GPS_WEEK, LEAP_SECONDS, PRN_OFFSET, SYSTEM_TO_LETTER
+from insgnss_cli.decode.rinex import BDT_GPS_S, BDT_GPS_WEEK, PRN_OFFSET, SYSTEM_TO_LETTER
 from insgnss_cli.schema import NAV_SOURCES, SYSTEMS
+from insgnss_cli.timing import leap_seconds_on
 
 _GPS_EPOCH = dt.datetime(1980, 1, 6)
 _SYS_ORDER = "GRECJSI"
@@ -52,11 +53,7 @@ def _calendar(t: float) -> dt.datetime:
 
 def _leap_at(t_gps: float) -> int:
     d = _calendar(t_gps - 18.0).date()
-    n = 0
-    for date, v in LEAP_SECONDS:
-        if (d.year, d.month, d.day) >= date:
-            n = v
-    return n
+    return leap_seconds_on(d.year, d.month, d.day)
 
 
 def _f143(v: np.ndarray) -> tuple[np.ndarray, int]:
