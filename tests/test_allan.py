@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 import yaml
 
-from insgnss_cli.calibrate import allan
+from insgnss_cli.calibrate import allan, allan_run
 from insgnss_cli.errors import InputError
 from insgnss_cli.schema import Group
 from insgnss_cli.simulate import imu as sim_imu
@@ -114,7 +114,7 @@ def test_recovers_adis16488_preset_on_2h_static():
     # the imu: block parses with the filter config's own model
     from insgnss_cli.config import ImuCfg
 
-    cfg = ImuCfg(**yaml.safe_load(allan.imu_yaml_block(res, "ADIS16488", (0.0, 7200.0), "mem"))["imu"])
+    cfg = ImuCfg(**yaml.safe_load(allan_run.imu_yaml_block(res, "ADIS16488", (0.0, 7200.0), "mem"))["imu"])
     assert cfg.arw_deg_rt_h == pytest.approx(0.26, rel=0.15)
     assert cfg.vrw_m_s_rt_h == pytest.approx(0.029, rel=0.15)
 
@@ -126,7 +126,7 @@ def static_trial(tmp_path_factory):
 
 
 def test_run_allan_writes_the_folder(static_trial, tmp_path):
-    out = allan.run_allan(static_trial, None, None, tmp_path / "allan")
+    out = allan_run.run_allan(static_trial, None, None, tmp_path / "allan")
     d = tmp_path / "allan"
     assert sorted(p.name for p in d.iterdir()) == ["allan.json", "allan.png", "imu.yaml"]
     assert [p.name for p in tmp_path.iterdir()] == ["allan"]  # no temporary sibling left
@@ -144,13 +144,13 @@ def test_run_allan_writes_the_folder(static_trial, tmp_path):
 
     ImuCfg(**yaml.safe_load(j["imu_yaml"])["imu"])
     # a given static span
-    out2 = allan.run_allan(static_trial, 100.0, 900.0, tmp_path / "allan")
+    out2 = allan_run.run_allan(static_trial, 100.0, 900.0, tmp_path / "allan")
     assert out2["span"]["start_s"] == pytest.approx(100.0) and out2["span"]["end_s"] == pytest.approx(900.0)
 
 
 def test_too_short_span_is_an_input_error(static_trial, tmp_path):
     with pytest.raises(InputError, match=r"at least 500 s"):
-        allan.run_allan(static_trial, 0.0, 300.0, tmp_path / "x")
+        allan_run.run_allan(static_trial, 0.0, 300.0, tmp_path / "x")
     assert not (tmp_path / "x").exists()
 
 
@@ -160,8 +160,8 @@ def test_moving_span_is_an_input_error(tmp_path):
     dtheta[k, 2] += math.radians(30.0) * np.sin(np.arange(k.sum()) / 10.0) / 100.0  # a swing of ±30 deg/s
     trial = _write_trial(tmp_path / "moving.h5", t, dtheta, dvel)
     with pytest.raises(InputError, match=r"not static: the IMU moves at 70[0-9]\.[0-9] s"):
-        allan.run_allan(trial, 0.0, 1200.0, tmp_path / "x")
-    out = allan.run_allan(trial, None, None, tmp_path / "y")  # detected: the longest still part
+        allan_run.run_allan(trial, 0.0, 1200.0, tmp_path / "x")
+    out = allan_run.run_allan(trial, None, None, tmp_path / "y")  # detected: the longest still part
     assert out["span"]["end_s"] < 700.0 and out["span"]["duration_s"] > 690.0
 
 
@@ -171,4 +171,4 @@ def test_no_long_enough_static_span_is_an_input_error(tmp_path):
     dvel[k, 0] += 2.0 / 100.0 * np.sin(np.arange(k.sum()) / 20.0)  # ±2 m/s^2 for 5 s every 300 s
     trial = _write_trial(tmp_path / "stops.h5", t, dtheta, dvel)
     with pytest.raises(InputError, match=r"longest static span found .* at least 500 s"):
-        allan.run_allan(trial, None, None, tmp_path / "x")
+        allan_run.run_allan(trial, None, None, tmp_path / "x")

@@ -14,16 +14,17 @@ from conftest import ROOT, shared_file
 
 from insgnss_cli.config import load_config
 from insgnss_cli.errors import InputError
-from insgnss_cli.estimation.constraints import nhc_model, standstill, zupt_model
 from insgnss_cli.estimation.ekf import feedback
 from insgnss_cli.estimation.kernels import _compensate
-from insgnss_cli.estimation.lc import LcMeasurement, lc_model, lc_prediction
+from insgnss_cli.estimation.measurements.lc import LcMeasurement, lc_epochs, lc_model, lc_prediction
+from insgnss_cli.estimation.measurements.nhc import nhc_model
+from insgnss_cli.estimation.measurements.zupt import standstill, zupt_model
 from insgnss_cli.estimation.process import ProcessNoise, discretize, process_matrices
 from insgnss_cli.estimation.states import layout
 from insgnss_cli.nav.earth import geodetic_to_ecef
 from insgnss_cli.nav.frames import euler_to_q_b_e, quat_multiply, quat_to_dcm, quat_to_rotvec, rotvec_to_quat
 from insgnss_cli.nav.strapdown import strapdown_step
-from insgnss_cli.pipeline import lc_epochs, run
+from insgnss_cli.pipeline import run
 from insgnss_cli.store import Trial
 
 DT = 0.005

@@ -15,11 +15,11 @@ import pytest
 from conftest import ROOT
 
 from insgnss_cli.errors import InputError
-from insgnss_cli.estimation.constraints import nhc_model
 from insgnss_cli.estimation.ekf import error_between, feedback
-from insgnss_cli.estimation.lc import LcMeasurement, lc_model
+from insgnss_cli.estimation.measurements.lc import LcMeasurement, lc_model
+from insgnss_cli.estimation.measurements.nhc import nhc_model
+from insgnss_cli.estimation.measurements.tc import tc_model
 from insgnss_cli.estimation.states import PAR_DT, PAR_LEVER, PAR_MOUNT, SENS_PARAMS, layout
-from insgnss_cli.estimation.tc import tc_model
 from insgnss_cli.estimation.ukf import candidate_errors, candidates
 from insgnss_cli.nav.earth import geodetic_to_ecef
 from insgnss_cli.nav.frames import euler_to_q_b_e, quat_to_dcm
@@ -137,7 +137,7 @@ def test_tc_H_with_lever_arm_and_time_offset_matches_finite_differences():
     from test_gnss_multi import GPS, SIGNALS, _simulate
     from test_tc_multi import SETTINGS, _true_state
 
-    from insgnss_cli.estimation.tc import tc_epochs
+    from insgnss_cli.estimation.measurements.tc import tc_epochs
 
     obs, epochs, eph, geph, r_e, v_e, bias, drift = _simulate(n_ep=1)
     keep = np.asarray(obs["system"]) == GPS

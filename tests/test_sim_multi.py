@@ -15,7 +15,8 @@ from insgnss_cli.decode.rinex import read_rinex
 from insgnss_cli.errors import InputError
 from insgnss_cli.gnss import glonass
 from insgnss_cli.gnss.ephemeris import is_beidou_geo
-from insgnss_cli.gnss.spp import ISB_SYSTEMS, STATUS_OK, SppConfig, has_fix, spp_batch
+from insgnss_cli.gnss.spp import STATUS_OK, SppConfig, has_fix, spp_batch
+from insgnss_cli.gnss.spp_inputs import ISB_SYSTEMS
 from insgnss_cli.schema import SYSTEMS
 from insgnss_cli.simulate.run import antenna_track, run_scenario, satellites_per_epoch, simulate
 from insgnss_cli.simulate.scenario import Scenario

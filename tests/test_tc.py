@@ -13,8 +13,8 @@ from insgnss_cli.commands.spp import run_spp
 from insgnss_cli.config import load_config
 from insgnss_cli.convert import Sources, convert
 from insgnss_cli.estimation.ekf import kalman_update
+from insgnss_cli.estimation.measurements.tc import TcSettings, tc_epochs, tc_model
 from insgnss_cli.estimation.states import layout
-from insgnss_cli.estimation.tc import TcSettings, tc_epochs, tc_model
 from insgnss_cli.evaluate.metrics import errors_vs_reference, outage_drift, rms
 from insgnss_cli.gnss import corrections as corr
 from insgnss_cli.gnss.ephemeris import nominal_gps_ephemeris
@@ -209,7 +209,7 @@ def test_tc_on_real_oemv_pseudoranges_with_a_simulated_static_imu(tmp_path):
 
 
 def test_batched_prediction_equals_one_state_at_a_time():
-    from insgnss_cli.estimation.tc import tc_innovations_batch
+    from insgnss_cli.estimation.measurements.tc import tc_innovations_batch
 
     L = layout(29, "tc")
     nav, lever, omega = _state(), np.array([0.2, 0.4, 1.3]), np.array([0.01, -0.02, 0.2])

@@ -11,8 +11,8 @@ import pytest
 from conftest import ROOT, shared_file
 from test_gnss_multi import BDS, GAL, GLO, GPS, ISB_TRUE, QZS, SIGNALS, _simulate
 
+from insgnss_cli.estimation.measurements.tc import TcSettings, isb_systems_for, tc_epochs, tc_model, visibility_keep
 from insgnss_cli.estimation.states import layout
-from insgnss_cli.estimation.tc import TcSettings, isb_systems_for, tc_epochs, tc_model, visibility_keep
 from insgnss_cli.gnss import corrections as corr
 from insgnss_cli.gnss import ephemeris as E
 from insgnss_cli.nav import earth

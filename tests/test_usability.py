@@ -145,7 +145,7 @@ def test_committed_config_doc_is_current():
 def test_alignment_reference_takes_position_velocity_and_attitude_from_the_reference():
     from insgnss_cli.config import AlignmentCfg, ImuCfg, imu_errors_si
     from insgnss_cli.estimation.initialize import initialize
-    from insgnss_cli.estimation.lc import LcMeasurement
+    from insgnss_cli.estimation.measurements.lc import LcMeasurement
     from insgnss_cli.estimation.states import layout as state_layout
 
     lat, lon, h = math.radians(45.0), math.radians(7.0), 200.0
@@ -182,7 +182,7 @@ def test_alignment_reference_takes_position_velocity_and_attitude_from_the_refer
 # ------------------------------------------------------------------------- 3 surprises
 def test_sigma_floor_leaves_rtk_sigmas_alone_and_counts_what_it_raises():
     from insgnss_cli.config import GnssCfg
-    from insgnss_cli.pipeline import sigma_floor_counts
+    from insgnss_cli.pipeline.gnss import sigma_floor_counts
 
     g = GnssCfg()
     assert g.pos_sigma_floor_m <= 0.005
@@ -202,7 +202,7 @@ def test_report_gnss_says_how_many_sigmas_the_floors_raised(demo_run):
 def test_stored_spp_with_other_settings_is_recomputed(trial_h5, tmp_path):
     from insgnss_cli.commands.spp import run_spp, write_spp
     from insgnss_cli.gnss.spp import SppConfig
-    from insgnss_cli.pipeline import process_spp, stored_spp_mismatch
+    from insgnss_cli.pipeline.observations import process_spp, stored_spp_mismatch
     from insgnss_cli.store import Trial
 
     path = tmp_path / "with_spp.h5"
@@ -228,7 +228,8 @@ def test_stored_spp_with_other_settings_is_recomputed(trial_h5, tmp_path):
 
 
 def test_processing_window_cuts_imu_and_gnss(trial_h5, tmp_path):
-    from insgnss_cli.pipeline import gnss_measurements, imu_in_body
+    from insgnss_cli.pipeline.gnss import gnss_measurements
+    from insgnss_cli.pipeline.inputs import imu_in_body
     from insgnss_cli.store import Trial
 
     cfg, _ = load_config(_config(tmp_path, trial_h5, processing={"start_s": 100.0, "end_s": 250.0}))

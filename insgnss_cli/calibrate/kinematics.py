@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from insgnss_cli.estimation.lc import LcMeasurement
+from insgnss_cli.estimation.measurements.lc import LcMeasurement
 from insgnss_cli.nav.earth import C_e_l, ecef_to_geodetic
 
 LAG_RANGE_S = 1.0

@@ -76,14 +76,16 @@ def _run_cfg(base: Config, rpy: list[float], offset: float, latency: float, leve
 def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progress=None) -> dict:
     """Calibrate from the trial of ``cfg`` (validated, paths resolved); ``data`` is the config
     mapping (after overrides) written back as calibrated.yaml. Returns calibration.json's content."""
-    from insgnss_cli import pipeline
+    from insgnss_cli.pipeline import run as run_pipeline
+    from insgnss_cli.pipeline.gnss import gnss_measurements
+    from insgnss_cli.pipeline.inputs import imu_in_body, load_trial
     from insgnss_cli.rundir import run_folder
 
     say = progress or (lambda msg: None)
     out_dir = Path(out_dir if out_dir is not None else cfg.output.dir)
     rng = np.random.default_rng(SEED)
     warnings: list[str] = []
-    trial = pipeline.load_trial(cfg)
+    trial = load_trial(cfg)
     base = cfg.model_copy(deep=True)
     base.trial = Path(trial.path)  # the (cached) trial file: the runs convert nothing
     imu = trial["imu"]
@@ -93,7 +95,7 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     t0, span = float(t_raw[0]), float(t_raw[-1] - t_raw[0])
     no_outages = base.model_copy(deep=True)
     no_outages.gnss.outages = []
-    meas, _ = pipeline.gnss_measurements(trial, no_outages, t0, span)
+    meas, _ = gnss_measurements(trial, no_outages, t0, span)
     track = kin_mod.gnss_track(meas)
     est: dict[str, dict] = {}
 
@@ -108,7 +110,7 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     else:
         latency = min(max(vl.value, 0.0), 1.0)
         lat_ok = vl.observable
-        note = vl.note or ("velocity refers to tag - latency (pipeline.lc_epochs)" +
+        note = vl.note or ("velocity refers to tag - latency (estimation/measurements/lc.py)" +
                            ("; negative lag clipped to 0" if vl.value < 0 else ""))
         est["gnss.velocity_latency_s"] = _entry(
             latency, vl.sigma, "s", "lag L minimising |v_reported(tag) - v_from_positions(tag - L)|^2 over moving "
@@ -190,14 +192,14 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
             say(f"filter run {i + 1}")
             rc = _run_cfg(base, rpy_deg(C_cur), offset, latency, lever, tmp_root / f"run{i + 1}")
             try:
-                res = pipeline.run(rc, "")
+                res = run_pipeline(rc, "")
             except InputError as exc:
                 run_error = f"the filter run failed: {exc}"
                 break
             sol = res.solution
             t_start = float(np.asarray(sol["t"])[0])
             mis = misalignment(sol, t_start)
-            t_b, dth_b, dv_b, _ = pipeline.imu_in_body(trial, rc)
+            t_b, dth_b, dv_b, _ = imu_in_body(trial, rc)
             lev = lever_arm(sol, t_b, dv_b, track, t_start, dth_b, latency)
             runs.append({"run": i + 1, "mounting_rpy_deg": _r(rpy_deg(C_cur), 6), "lever_arm_m": _r(lever, 4),
                          "misalignment_pitch_deg": _r(mis.pitch_deg), "misalignment_yaw_deg": _r(mis.yaw_deg),
@@ -232,7 +234,7 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
         if offset_joint is not None:
             value, sigma, how = offset_joint[0], offset_joint[1], "joint with the lever arm (lever.py)"
         est["imu.time_offset_s"] = _entry(
-            value, sigma, "s", "IMU time = tag + offset (pipeline.imu_in_body); the offset minimising the "
+            value, sigma, "s", "IMU time = tag + offset (pipeline/inputs.py); the offset minimising the "
             "residual of the body-frame f_x, f_y, omega_z (gross mounting) against the GNSS lateral and "
             "along-track acceleration and -heading rate (antenna lever-arm terms of the configured lever arm "
             f"included) from {kin.source}, same averaging kernel on both sides, {kin_mod.HIGHPASS_S:g} s "

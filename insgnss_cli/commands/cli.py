@@ -350,7 +350,7 @@ def allan(
     end: float | None = typer.Option(None, "--end", help="End of the static span, s after the first IMU sample."),
 ) -> None:
     """Allan deviation of the six IMU axes on a static span: ARW/VRW, bias instability, RRW, an imu: block."""
-    from insgnss_cli.calibrate.allan import run_allan
+    from insgnss_cli.calibrate.allan_run import run_allan
 
     out = run_allan(trial, start, end, output)
     g, a, sp = out["gyro"], out["accel"], out["span"]

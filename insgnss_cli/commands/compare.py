@@ -205,7 +205,8 @@ def comparison_plots(runs: list[Run], outcomes: list[Outcome], out_dir: Path) ->
     """Overlay plots of the successful runs when they share one trial; (files, notes)."""
     from insgnss_cli.evaluate.metrics import errors_vs_reference
     from insgnss_cli.evaluate.plots import plot_comparison
-    from insgnss_cli.pipeline import load_trial, reference_for
+    from insgnss_cli.pipeline.inputs import load_trial
+    from insgnss_cli.pipeline.reference import reference_for
 
     ok = [(r, o) for r, o in zip(runs, outcomes, strict=True) if o.ok and r.cfg is not None]
     if not ok:

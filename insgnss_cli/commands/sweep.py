@@ -119,7 +119,7 @@ def shared_trial(data: dict, cfg: Config) -> dict:
     """A trial given as sources is converted once (cached in output.dir/.cache) and every point reads that file."""
     if isinstance(cfg.trial, Path):
         return data
-    from insgnss_cli.pipeline import load_trial
+    from insgnss_cli.pipeline.inputs import load_trial
 
     return with_values(data, {"trial": str(load_trial(cfg).path)})
 

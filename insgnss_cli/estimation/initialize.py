@@ -29,7 +29,7 @@ import numpy as np
 
 from insgnss_cli.config import AlignmentCfg, ImuErrorsSI
 from insgnss_cli.errors import InputError
-from insgnss_cli.estimation.lc import LcMeasurement
+from insgnss_cli.estimation.measurements.lc import LcMeasurement
 from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.nav.alignment import kinematic_heading, level
 from insgnss_cli.nav.earth import OMEGA_IE, C_e_l, ecef_to_geodetic

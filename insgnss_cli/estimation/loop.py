@@ -18,29 +18,15 @@ from insgnss_cli import threads
 from insgnss_cli.estimation import kernels
 from insgnss_cli.estimation.ekf import Innovation, apply_update, check_health, feedback, gate_threshold, screen_rows
 from insgnss_cli.estimation.initialize import Initial
+from insgnss_cli.estimation.measurements.epoch import Epoch
 from insgnss_cli.estimation.smoother import NodeStore, sigma_cross_covariance
 from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.estimation.ukf import SigmaPoints, candidate_errors, candidates, ukf_innovation, ukf_weights
 from insgnss_cli.nav.earth import C_e_l, ecef_to_geodetic
 
-# model(nav, ω̂_ib^b, clock, sens, f̂_ib^b) -> (z, H, R, kinds) or None; ``clock`` = [c·dt_r, c·ḋt_r] (TC),
-# may be adjusted; ``sens`` the state's sensor/parameter vector (estimated lever arm, time offset,
-# mounting: states.py), f̂_ib^b the compensated specific force (mean of the last F_MEAN_S)
+# mean of the compensated specific force over the last F_MEAN_S seconds goes to the models (f̂_ib^b)
 F_MEAN_S = 0.05
 PROGRESS_EVERY_S = 0.1  # the progress callback runs at most 10 times a second
-
-Model = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-                 "tuple[np.ndarray, np.ndarray, np.ndarray, list[str]] | None"]
-
-
-@dataclass
-class Epoch:
-    """A measurement epoch: its time, the model, and the satellite PRNs of its rows (TC) or −1."""
-
-    t: float
-    model: Model
-    n_sats: int = 0
-    per_row_gate: bool = False  # gate each row (satellite) on its own instead of the whole vector
 
 
 @dataclass

@@ -60,8 +60,8 @@ misalignment blocks and before the clock. Their values live in the nominal state
 like the sensor estimates; the compiled IMU compensation ignores them. Errors are estimate −
 truth and the feedback subtracts (p̂ ← p̂ − δp).
 
-* lever arm: the measurement models use l = ``gnss.lever_arm_m`` + l̂ (``estimation.lc``);
-* time offset τ, the same sign as ``imu.time_offset_s`` (``pipeline.imu_in_body``: IMU time =
+* lever arm: the measurement models use l = ``gnss.lever_arm_m`` + l̂ (``estimation/measurements/antenna.py``);
+* time offset τ, the same sign as ``imu.time_offset_s`` (``pipeline/inputs.py``: IMU time =
   tag + offset): the calibrated offset is ``imu.time_offset_s`` + τ̂. With the IMU tags τ short,
   the INS state the loop holds at time t is the true state at t + τ, so a GNSS measurement at t
   sees the INS at t − τ: to first order r_a(t) = r̂_a − v̂_a τ, v_a(t) = v̂_a − â_a τ;

@@ -4,7 +4,7 @@ Every table uses the schema's columns and time conventions (``gnss/ephemeris``,
 ``gnss/glonass_ephemeris``; all reference times GPS seconds):
 
 * Galileo: Walker 24/3/1, a = 29 600 km, i = 56°; ``tgd`` = BGD(E1,E5a), ``tgd2`` =
-  BGD(E1,E5b), ``nav_source`` I/NAV (so E1 users apply BGD(E1,E5b), ``ephemeris.group_delay_s``);
+  BGD(E1,E5b), ``nav_source`` I/NAV (so E1 users apply BGD(E1,E5b), ``group_delay.group_delay_s``);
   ``toe``/``toc`` seconds of the GPS week (GST has the GPS week numbering), t_oe on a 60 s grid.
 * BeiDou: MEO Walker 24/3/1 (a = 27 906 km, i = 55°, PRN 19–30, 32–37, 41–46), 3 IGSO
   (a = 42 164 km, i = 55°, one figure-eight ground track crossing the equator at 118°E, PRN

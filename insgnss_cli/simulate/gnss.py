@@ -11,7 +11,7 @@ Signal model per satellite, signal s and epoch (receiver time tag ``t_tag``, tru
 ρ is the exact light-time range with Earth rotation (``gnss.ephemeris.light_time_geometry``;
 GLONASS ``gnss.glonass.light_time_geometry``, the RK4 orbit of its broadcast rows, selected by
 the time tag as a receiver does); dt_SV,s includes the relativistic term and the group delay of
-signal s exactly as ``gnss.ephemeris.group_delay_s`` defines it (GPS (f1/f)²·T_GD, Galileo
+signal s exactly as ``gnss.group_delay.group_delay_s`` defines it (GPS (f1/f)²·T_GD, Galileo
 BGD, BeiDou TGD1/TGD2; GLONASS none); ISB_sys the receiver's inter-system bias (GPS 0); I is
 Klobuchar (IS-GPS-200 Figure 20-4) scaled by (f_L1/f_s)² with each signal's carrier (GLONASS:
 its FDMA channel), T Saastamoinen with the same mapping the SPP uses; m a first-order
@@ -351,7 +351,7 @@ def observations(
 
 
 def _eph_rows(eph: Mapping[str, np.ndarray] | None, idx: np.ndarray) -> dict[str, np.ndarray]:
-    """The group-delay columns of ephemeris rows ``idx`` (``ephemeris.group_delay_s`` input)."""
+    """The group-delay columns of ephemeris rows ``idx`` (``group_delay.group_delay_s`` input)."""
     out = {"tgd": np.asarray(eph["tgd"], dtype=float)[idx]}
     for k in ("tgd2", "nav_source"):
         if k in eph:

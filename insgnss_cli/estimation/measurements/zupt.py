@@ -1,18 +1,4 @@
-"""Vehicle motion constraints as measurements (beyond the thesis): non-holonomic constraint (NHC)
-and zero-velocity / zero angular-rate updates (ZUPT / ZARU) at standstill.
-
-NHC. A land vehicle does not slide sideways nor jump: in the body frame (x right, y forward,
-z up) the velocity is v_b = (0, v, 0). With Ĉ_b^e = (I + [ψ×]) C_b^e, v̂_b = Ĉ_e^b v̂_e gives
-
-    v̂_b ≈ v_b + C_e^b δv + C_e^b [v̂_e×] ψ,
-
-so the x and z rows of (C_e^b, C_e^b[v̂_e×]) are H for z = v̂_b,{x,z} − 0. Applied only above a
-minimum speed. It assumes the body frame is the vehicle frame (mounting configured), unless the
-mounting is estimated (``filter.estimate: [mounting]``, states.py): then the constraint holds in
-the vehicle frame, v̂_v = (I − [μ̂×]) v̂_b, and the rows gain the columns ∂z/∂μ̂ = [v̂_b×] (μ̂ from
-the state's parameter slots PAR_MOUNT; the lateral row sees μ_z, the vertical row μ_x). The two
-rows get their own σ: suspension pitch (braking, bumps) breaks the vertical row far more than
-side slip breaks the lateral one.
+"""Zero-velocity / zero angular-rate updates (ZUPT / ZARU) at standstill (beyond the thesis).
 
 ZUPT / ZARU. At standstill v^e = 0 and ω_eb^b = 0; standstill is detected from the IMU alone
 (:func:`standstill`), so the updates also run inside GNSS outages.
@@ -20,40 +6,16 @@ ZUPT / ZARU. At standstill v^e = 0 and ω_eb^b = 0; standstill is detected from 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from insgnss_cli.estimation.states import PAR_MOUNT, StateLayout
+from insgnss_cli.estimation.measurements.epoch import Epoch
+from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.nav.earth import OMEGA_IE_E
 from insgnss_cli.nav.frames import quat_to_dcm, skew
 
 
-def nhc_model(nav: np.ndarray, layout: StateLayout, sigma_m_s: float | tuple[float, float], min_speed_m_s: float,
-              sens: np.ndarray | None = None):
-    """(z, H, R, kinds) of the non-holonomic constraint, or None below the minimum speed.
-
-    ``sigma_m_s``: one σ for both rows, or (lateral, vertical); ``sens``: the state's
-    sensor/parameter vector (the estimated mounting, when the layout has the ``mount`` block)."""
-    C_e_b = quat_to_dcm(nav[6:10]).T
-    v_e = nav[3:6]
-    v_b = C_e_b @ v_e
-    C_v_b = np.eye(3)
-    if "mount" in layout and sens is not None:
-        C_v_b = C_v_b - skew(np.asarray(sens)[PAR_MOUNT : PAR_MOUNT + 3])  # v_v = (I − [μ×]) v_b
-    v_v = C_v_b @ v_b
-    if abs(v_v[1]) < min_speed_m_s:
-        return None
-    rows = [0, 2]
-    H = np.zeros((2, layout.n))
-    C_e_v = C_v_b @ C_e_b
-    H[:, layout["vel"]] = C_e_v[rows]
-    H[:, layout["att"]] = (C_e_v @ skew(v_e))[rows]
-    if "mount" in layout:
-        H[:, layout["mount"]] = skew(v_b)[rows]  # ∂(−μ×v_b)/∂μ = [v_b×]
-    R = np.diag(np.broadcast_to(np.asarray(sigma_m_s, dtype=float) ** 2, (2,)))
-    return v_v[rows], H, R, ["nhc_x", "nhc_z"]
-
-
-# ------------------------------------------------------------------ standstill (ZUPT / ZARU)
 def trailing_std(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
     """Per-axis standard deviation of the rates x (N, 3) over the trailing window (t − window_s, t]
     at every sample: causal, only samples up to and including the current one."""
@@ -105,3 +67,36 @@ def zupt_model(nav: np.ndarray, omega_ib_b: np.ndarray, layout: StateLayout, sig
         R.append(np.asarray(sigma_w_rad_s, float) ** 2)
     kinds = ["zupt"] * 3 + (["zaru"] * 3 if sigma_w_rad_s is not None else [])
     return np.concatenate(z), H, np.diag(np.concatenate(R)), kinds
+
+
+# ------------------------------------------------------------------ epochs
+@dataclass(frozen=True)
+class ZuptSettings:
+    """The detector and the update (``constraints.zupt``, in SI): window, still thresholds, epoch
+    rate, velocity σ, and the ZARU σ floor (None: no ZARU rows)."""
+
+    window_s: float
+    accel_std_m_s2: float
+    gyro_std_rad_s: float
+    rate_hz: float
+    sigma_m_s: float
+    zaru_sigma_floor_rad_s: float | None
+
+
+def zupt_epochs(t: np.ndarray, dth: np.ndarray, dv: np.ndarray, z: ZuptSettings, layout: StateLayout,
+                t_start: float) -> tuple[list[Epoch], int]:
+    """ZUPT/ZARU epochs at ``z.rate_hz`` wherever the IMU-only detector flags standstill (each
+    epoch takes the detector's verdict at the last IMU sample at or before it: causal), and the
+    number of still samples."""
+    still, s_w = standstill(t, dth, dv, z.window_s, z.accel_std_m_s2, z.gyro_std_rad_s)
+    t_ep = np.arange(t_start, t[-1], 1.0 / z.rate_hz)[1:]
+    k = np.searchsorted(t, t_ep, side="right") - 1
+    floor = z.zaru_sigma_floor_rad_s
+    epochs = [Epoch(float(te), _zupt_closure(layout, z.sigma_m_s,
+                                             None if floor is None else np.maximum(s_w[kk], floor)), -1)
+              for te, kk in zip(t_ep, k, strict=True) if still[kk]]
+    return epochs, int(still.sum())
+
+
+def _zupt_closure(layout, sigma_v: float, sigma_w: np.ndarray | None):
+    return lambda nav, omega_b, clock, sens=None, f_b=None: zupt_model(nav, omega_b, layout, sigma_v, sigma_w)

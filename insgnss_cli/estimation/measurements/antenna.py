@@ -1,13 +1,11 @@
-"""Loosely coupled measurement model: GNSS antenna position and velocity (thesis eq. 4.18, 4.1–4.4).
-
-Predicted antenna position and velocity from the INS (eqs 4.1, 4.2):
+"""The GNSS antenna predicted from the INS state (thesis eqs 4.1, 4.2) and its Jacobians: the part of
+every GNSS measurement model (loose and tight coupling, and carrier phase) that moves the IMU's
+navigation state to the antenna.
 
     r̂_a = r̂ + Ĉ_b^e l,      v̂_a = v̂ + Ĉ_b^e (ω̂_ib × l) − Ω_ie Ĉ_b^e l
 
-Innovation z = ŷ − y (prediction minus GNSS), ≈ H δx with δx = estimate − truth. With
-Ĉ = (I + [ψ×])C the attitude columns are −[(Ĉl)×] for position and −[a×] + Ω_ie[(Ĉl)×] for
-velocity, a = Ĉ(ω̂×l); the gyro-error columns of velocity are −Ĉ[l×] (eq. 4.4 with the lever
-arm known). R is the GNSS solution's ENU covariance rotated into ECEF, with σ floors.
+With Ĉ = (I + [ψ×])C the attitude columns are −[(Ĉl)×] for position and −[a×] + Ω_ie[(Ĉl)×] for
+velocity, a = Ĉ(ω̂×l); the gyro-error columns of velocity are −Ĉ[l×] (eq. 4.4 with the lever arm known).
 
 Estimated parameters (``filter.estimate``, states.py; their values in the ``sens`` slots
 PAR_LEVER, PAR_DT of each candidate state):
@@ -26,29 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from insgnss_cli.estimation.states import PAR_DT, PAR_LEVER, SENS_PARAMS, StateLayout
-from insgnss_cli.nav.earth import OMEGA_IE_E, C_e_l, gravity_ecef
+from insgnss_cli.nav.earth import OMEGA_IE_E, gravity_ecef
 from insgnss_cli.nav.frames import cross, quat_to_dcm, skew
 
 I3 = np.eye(3)
 OMEGA_IE_SKEW = skew(OMEGA_IE_E)  # [Ω_ie×]: Ω_ie x = ω_ie × x
-
-
-@dataclass(frozen=True)
-class LcMeasurement:
-    """One GNSS solution epoch (ECEF), with its ENU σ's."""
-
-    t: float
-    r_e: np.ndarray | None  # None: a velocity-only epoch (velocity reported with a latency)
-    v_e: np.ndarray | None  # None when the epoch has no velocity
-    R_pos: np.ndarray | None  # 3×3 ECEF
-    R_vel: np.ndarray | None
-    n_sats: int = 0  # satellites in the GNSS solution (for the report)
-
-
-def enu_cov_to_ecef(lat: float, lon: float, sigma_enu: np.ndarray) -> np.ndarray:
-    """diag(σ_E², σ_N², σ_U²) in ENU → ECEF covariance Cᵀ D C with C = C_e_l."""
-    C = C_e_l(lat, lon)
-    return (C.T * np.asarray(sigma_enu, float) ** 2) @ C  # Cᵀ D: column k of Cᵀ scaled by σ_k²
 
 
 @dataclass(frozen=True)
@@ -149,44 +129,3 @@ def antenna_jacobians(ant: Antenna, omega_ib_b: np.ndarray, lever_b: np.ndarray,
             H_pos[:, layout["dt_imu"].start] = -ant.v_a
             H_vel[:, layout["dt_imu"].start] = -ant.acc
     return H_pos, H_vel
-
-
-def lc_model(nav: np.ndarray, omega_ib_b: np.ndarray, layout: StateLayout, lever_b: np.ndarray,
-             meas: LcMeasurement, sens: np.ndarray | None = None,
-             f_ib_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """(z, H, R, kinds) for the position and/or velocity of one GNSS epoch (whichever it holds).
-    ``sens``: the state's sensor/parameter vector (estimated lever arm and time offset, states.py);
-    ``f_ib_b``: compensated specific force (needed with a time offset)."""
-    lever, tau = antenna_parameters(sens, lever_b)
-    ant = antenna(nav, omega_ib_b, lever, tau, f_ib_b)
-    H_pos, H_vel = antenna_jacobians(ant, omega_ib_b, lever, layout)
-    rows = [(H_pos, meas.R_pos, "pos", meas.r_e), (H_vel, meas.R_vel, "vel", meas.v_e)]
-    rows = [(H, R_block, kind) for H, R_block, kind, measured in rows if measured is not None]
-    R = np.zeros((3 * len(rows), 3 * len(rows)))
-    for i, (_, R_block, _) in enumerate(rows):
-        R[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = R_block
-    kinds = [kind for _, _, kind in rows for _ in range(3)]
-    return _residuals(ant, meas), np.vstack([H for H, _, _ in rows]), R, kinds
-
-
-def lc_residuals_batch(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray,
-                       meas: LcMeasurement, senss: np.ndarray | None = None,
-                       f_ib_b: np.ndarray | None = None) -> np.ndarray:
-    """z = h(x_i) − y (M, 3 or 6) of many candidate states at once (the UKF's sigma points), in
-    the row order of :func:`lc_model`; ``senss`` (M, ·): each candidate's parameters."""
-    lever, tau = antenna_parameters(senss, lever_b)
-    return _residuals(antenna(navs, omega_ib_b, lever, tau, f_ib_b), meas)
-
-
-def _residuals(ant: Antenna, meas: LcMeasurement) -> np.ndarray:
-    """Predicted minus measured antenna position and/or velocity (whichever was measured): eq. 4.18."""
-    parts = [pred - y for pred, y in ((ant.r_e, meas.r_e), (ant.v_e, meas.v_e)) if y is not None]
-    return np.concatenate(parts, axis=-1)
-
-
-def lc_prediction(nav: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, sens: np.ndarray | None = None,
-                  f_ib_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """h(x̂): predicted antenna position and velocity (eqs 4.1, 4.2; parameters as :func:`lc_model`)."""
-    lever, tau = antenna_parameters(sens, lever_b)
-    ant = antenna(nav, omega_ib_b, lever, tau, f_ib_b)
-    return ant.r_e, ant.v_e

@@ -18,7 +18,7 @@ first system used, the rule of gnss/spp.py); the pseudoranges of every other sys
 system's inter-system bias state (``isb`` block); one clock drift for all (the Doppler of every
 system sees the same oscillator). GLONASS has one bias for the whole system: its inter-frequency
 biases (per FDMA channel, a few decimetres on low-cost receivers) are not modelled. Satellite
-clocks carry the group delay of the signal used (``ephemeris.group_delay_s``; GLONASS: none in
+clocks carry the group delay of the signal used (``group_delay.group_delay_s``; GLONASS: none in
 the tables); GLONASS orbits come from ``gnss.glonass``.
 
 With δx = estimate − truth the H rows (eqs 4.21–4.23) are −eᵀ on position (pseudorange) or
@@ -35,12 +35,13 @@ id = 100·system + PRN (schema.SYSTEMS; GPS PRNs unchanged).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from insgnss_cli.estimation.lc import Antenna, antenna, antenna_jacobians, antenna_parameters
+from insgnss_cli.estimation.measurements.antenna import Antenna, antenna, antenna_jacobians, antenna_parameters
+from insgnss_cli.estimation.measurements.epoch import Epoch
 from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.gnss import corrections as corr
 from insgnss_cli.gnss.ephemeris import C_LIGHT, SatState, range_rate, signal_geometry
@@ -340,3 +341,47 @@ def visibility_keep(obs: Mapping[str, np.ndarray], epochs: Mapping[str, np.ndarr
         info.append({"epochs": int(len(in_win)), "satellites_before_median": float(np.median(before)) if before
                      else 0.0, "satellites_kept_median": float(np.median(kept)) if kept else 0.0})
     return keep, info
+
+
+# ------------------------------------------------------------------ epochs
+class TcModel:
+    """The TC measurement model bound to epochs; absorbs receiver clock steps (ms jumps)."""
+
+    CLOCK_STEP_M = 1.0e3  # a common-mode pseudorange innovation above this is a clock step
+
+    def __init__(self, layout, lever: np.ndarray, settings: TcSettings) -> None:
+        self.layout, self.lever, self.settings, self.steps = layout, lever, settings, 0
+
+    def bind(self, ep: TcEpoch):
+        def model(nav, omega_b, clock, sens=None, f_b=None):
+            built = tc_model(nav, omega_b, clock, self.layout, self.lever, ep, self.settings, sens, f_b)
+            if built is None:
+                return None
+            psr = np.array([k.startswith("psr") for k in built[3]])
+            jump = float(np.median(built[0][psr]))
+            if abs(jump) > self.CLOCK_STEP_M:  # the receiver stepped its clock: move the clock, not the INS
+                clock[0] -= jump
+                self.steps += 1
+                built = tc_model(nav, omega_b, clock, self.layout, self.lever, ep, self.settings, sens, f_b)
+            return built
+
+        def batch(navs, omega_b, clocks, senss=None, f_b=None):  # all UKF sigma points (rows chosen by navs[0])
+            return tc_innovations_batch(navs, omega_b, clocks, self.lever, ep, self.settings, senss, f_b)
+
+        model.steps_of, model.batch = self, batch
+        return model
+
+
+def tc_loop_epochs(tc_eps: Iterable[TcEpoch], epoch_t: np.ndarray, clock_at_tag_m: np.ndarray, t_start: float,
+                   windows: Sequence[tuple[float, float]], model: TcModel) -> list[Epoch]:
+    """The loop's epochs of :func:`tc_epochs` at their true reception times, tag − c·dt_r/c with the
+    receiver clock c·dt_r (m) at each trial epoch ``epoch_t``; those before ``t_start`` and inside
+    the outage ``windows`` (absolute GPS s) left out."""
+    epochs = []
+    for e in tc_eps:
+        k = int(np.searchsorted(epoch_t, e.t_tag))
+        t_true = e.t_tag - clock_at_tag_m[min(k, len(epoch_t) - 1)] / C_LIGHT
+        if t_true <= t_start or any(a <= t_true < b for a, b in windows):
+            continue
+        epochs.append(Epoch(t_true, model.bind(e), 0, per_row_gate=True))
+    return epochs

@@ -1,0 +1,110 @@
+"""Loosely coupled measurement model: GNSS antenna position and velocity (thesis eq. 4.18, 4.1–4.4).
+
+Predicted antenna position and velocity from the INS (eqs 4.1, 4.2):
+
+    r̂_a = r̂ + Ĉ_b^e l,      v̂_a = v̂ + Ĉ_b^e (ω̂_ib × l) − Ω_ie Ĉ_b^e l
+
+Innovation z = ŷ − y (prediction minus GNSS), ≈ H δx with δx = estimate − truth. With
+Ĉ = (I + [ψ×])C the attitude columns are −[(Ĉl)×] for position and −[a×] + Ω_ie[(Ĉl)×] for
+velocity, a = Ĉ(ω̂×l); the gyro-error columns of velocity are −Ĉ[l×] (eq. 4.4 with the lever
+arm known). R is the GNSS solution's ENU covariance rotated into ECEF, with σ floors.
+
+The antenna prediction and its Jacobians, with the estimated lever arm and IMU time offset, are
+in :mod:`antenna` (shared with tight coupling).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from insgnss_cli.estimation.measurements.antenna import Antenna, antenna, antenna_jacobians, antenna_parameters
+from insgnss_cli.estimation.measurements.epoch import Epoch
+from insgnss_cli.estimation.states import StateLayout
+from insgnss_cli.nav.earth import C_e_l
+
+
+@dataclass(frozen=True)
+class LcMeasurement:
+    """One GNSS solution epoch (ECEF), with its ENU σ's."""
+
+    t: float
+    r_e: np.ndarray | None  # None: a velocity-only epoch (velocity reported with a latency)
+    v_e: np.ndarray | None  # None when the epoch has no velocity
+    R_pos: np.ndarray | None  # 3×3 ECEF
+    R_vel: np.ndarray | None
+    n_sats: int = 0  # satellites in the GNSS solution (for the report)
+
+
+def enu_cov_to_ecef(lat: float, lon: float, sigma_enu: np.ndarray) -> np.ndarray:
+    """diag(σ_E², σ_N², σ_U²) in ENU → ECEF covariance Cᵀ D C with C = C_e_l."""
+    C = C_e_l(lat, lon)
+    return (C.T * np.asarray(sigma_enu, float) ** 2) @ C  # Cᵀ D: column k of Cᵀ scaled by σ_k²
+
+
+def lc_model(nav: np.ndarray, omega_ib_b: np.ndarray, layout: StateLayout, lever_b: np.ndarray,
+             meas: LcMeasurement, sens: np.ndarray | None = None,
+             f_ib_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """(z, H, R, kinds) for the position and/or velocity of one GNSS epoch (whichever it holds).
+    ``sens``: the state's sensor/parameter vector (estimated lever arm and time offset, states.py);
+    ``f_ib_b``: compensated specific force (needed with a time offset)."""
+    lever, tau = antenna_parameters(sens, lever_b)
+    ant = antenna(nav, omega_ib_b, lever, tau, f_ib_b)
+    H_pos, H_vel = antenna_jacobians(ant, omega_ib_b, lever, layout)
+    rows = [(H_pos, meas.R_pos, "pos", meas.r_e), (H_vel, meas.R_vel, "vel", meas.v_e)]
+    rows = [(H, R_block, kind) for H, R_block, kind, measured in rows if measured is not None]
+    R = np.zeros((3 * len(rows), 3 * len(rows)))
+    for i, (_, R_block, _) in enumerate(rows):
+        R[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = R_block
+    kinds = [kind for _, _, kind in rows for _ in range(3)]
+    return _residuals(ant, meas), np.vstack([H for H, _, _ in rows]), R, kinds
+
+
+def lc_residuals_batch(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray,
+                       meas: LcMeasurement, senss: np.ndarray | None = None,
+                       f_ib_b: np.ndarray | None = None) -> np.ndarray:
+    """z = h(x_i) − y (M, 3 or 6) of many candidate states at once (the UKF's sigma points), in
+    the row order of :func:`lc_model`; ``senss`` (M, ·): each candidate's parameters."""
+    lever, tau = antenna_parameters(senss, lever_b)
+    return _residuals(antenna(navs, omega_ib_b, lever, tau, f_ib_b), meas)
+
+
+def _residuals(ant: Antenna, meas: LcMeasurement) -> np.ndarray:
+    """Predicted minus measured antenna position and/or velocity (whichever was measured): eq. 4.18."""
+    parts = [pred - y for pred, y in ((ant.r_e, meas.r_e), (ant.v_e, meas.v_e)) if y is not None]
+    return np.concatenate(parts, axis=-1)
+
+
+def lc_prediction(nav: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, sens: np.ndarray | None = None,
+                  f_ib_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """h(x̂): predicted antenna position and velocity (eqs 4.1, 4.2; parameters as :func:`lc_model`)."""
+    lever, tau = antenna_parameters(sens, lever_b)
+    ant = antenna(nav, omega_ib_b, lever, tau, f_ib_b)
+    return ant.r_e, ant.v_e
+
+
+# ------------------------------------------------------------------ epochs
+def _lc_closure(layout, lever, m: LcMeasurement):
+    def model(nav, omega_b, clock, sens=None, f_b=None):
+        return lc_model(nav, omega_b, layout, lever, m, sens, f_b)
+
+    def batch(navs, omega_b, clocks, senss=None, f_b=None):  # UKF sigma points
+        return lc_residuals_batch(navs, omega_b, lever, m, senss, f_b)
+
+    model.batch = batch
+    return model
+
+
+def lc_epochs(meas: list[LcMeasurement], layout, lever: np.ndarray, velocity_latency_s: float) -> list[Epoch]:
+    """One LC epoch per GNSS solution; with a velocity latency (``gnss.velocity_latency_s``) the
+    velocity becomes its own epoch at t − latency, its validity time, and the position stays at t."""
+    if velocity_latency_s <= 0.0:
+        return [Epoch(m.t, _lc_closure(layout, lever, m), m.n_sats) for m in meas]
+    epochs = []
+    for m in meas:
+        epochs.append(Epoch(m.t, _lc_closure(layout, lever, replace(m, v_e=None, R_vel=None)), m.n_sats))
+        if m.v_e is not None:
+            velocity = replace(m, t=m.t - velocity_latency_s, r_e=None, R_pos=None)
+            epochs.append(Epoch(velocity.t, _lc_closure(layout, lever, velocity), m.n_sats))
+    return sorted(epochs, key=lambda e: e.t)

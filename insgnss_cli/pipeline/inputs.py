@@ -1,0 +1,93 @@
+"""Stage 1 — inputs: the trial (a file, or the configured sources converted into a cached trial) and
+the IMU increments in the body frame (processing window, time offset, mounting rotation, short gaps
+bridged, long ones refused).
+
+Takes: the config. Returns: the :class:`Trial` and (t, dθ, Δv, info) in the body frame.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from insgnss_cli.config import Config, TrialSources
+from insgnss_cli.convert import Sources, convert
+from insgnss_cli.errors import InputError
+from insgnss_cli.nav.frames import euler_to_C_b_l
+from insgnss_cli.store import Trial, input_record
+
+DEG = math.pi / 180.0
+MAX_BRIDGED_GAP_S = 0.05
+
+
+def load_trial(cfg: Config) -> Trial:
+    """The trial file, or the sources converted into a cached trial (keyed by input hashes)."""
+    if isinstance(cfg.trial, Path):
+        return Trial(cfg.trial)
+    src = _sources(cfg.trial)
+    key = hashlib.sha256(json.dumps([input_record(p) for p in src.files()] +
+                                    [src.gps_week, src.imu_type, src.imu_format, src.gnss_format,
+                                     src.reference_format], sort_keys=True).encode()).hexdigest()[:16]
+    cached = cfg.output.dir / ".cache" / f"trial-{key}.h5"
+    if not cached.exists():
+        convert(src, cached)
+    return Trial(cached)
+
+
+def _sources(t: TrialSources) -> Sources:
+    return Sources(
+        novatel=list(t.novatel), adis=t.adis,
+        imu_text=t.imu_text.path if t.imu_text else None, imu_format=t.imu_text.format if t.imu_text else None,
+        gnss_text=t.gnss_text.path if t.gnss_text else None, gnss_format=t.gnss_text.format if t.gnss_text else None,
+        reference_file=t.reference_file.path if t.reference_file else None,
+        reference_format=t.reference_file.format if t.reference_file else None,
+        gps_week=t.gps_week, imu_type=t.imu_type,
+    )  # fmt: skip
+
+
+def imu_in_body(trial: Trial, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """IMU increments rotated into the body frame; short gaps bridged, long ones refused."""
+    imu = trial["imu"]
+    t, dth, dv = imu["t"] + cfg.imu.time_offset_s, imu["dtheta"], imu["dvel"]
+    window: dict = {}
+    if len(t) and (cfg.processing.start_s is not None or cfg.processing.end_s is not None):
+        t_trial0 = float(t[0])
+        a, b = cfg.processing.bounds(t_trial0)
+        cut = (t >= a) & (t <= b)
+        t, dth, dv = t[cut], dth[cut], dv[cut]
+        window = {"trial_t0": t_trial0, "processing_window_s": [cfg.processing.start_s or 0.0, cfg.processing.end_s],
+                  "samples_cut": int((~cut).sum())}
+        if len(t) < 100:
+            raise InputError(f"only {len(t)} IMU samples inside the processing window", "processing")
+    bad = ~(np.isfinite(dth).all(axis=1) & np.isfinite(dv).all(axis=1))
+    if bad.any():  # a damaged trial (the decoders drop such samples): dropped, the gap bridged or refused below
+        k = int(np.argmax(bad))
+        window["warnings"] = [f"imu: {int(bad.sum())} samples with a non-finite increment dropped (first at "
+                              f"t = {t[k] - t[0]:.3f} s); the gap they leave is bridged or refused like any other"]
+        t, dth, dv = t[~bad], dth[~bad], dv[~bad]
+    if len(t) < 100:
+        raise InputError(f"only {len(t)} IMU samples", str(trial.path))
+    if any(cfg.imu.mounting_rpy_deg):
+        r, p, y = (a * DEG for a in cfg.imu.mounting_rpy_deg)
+        C_imu_b = euler_to_C_b_l(r, p, y)  # IMU axes → body axes, same angle sequence as attitude
+        dth, dv = dth @ C_imu_b.T, dv @ C_imu_b.T
+    dt = np.diff(t)
+    nominal = float(np.median(dt))
+    gap = np.flatnonzero(dt > 1.9 * nominal)
+    big = gap[dt[gap] > MAX_BRIDGED_GAP_S]
+    if big.size:
+        k = int(big[0])
+        why = f" (left by {int(bad.sum())} samples with a non-finite increment)" if bad.any() else ""
+        raise InputError(f"IMU gap of {dt[k]:.3f} s{why} (nominal interval {nominal:.4f} s) cannot be bridged",
+                         f"{trial.path} at t = {t[k] - t[0]:.3f} s")
+    if gap.size:  # the sample after a short gap holds one interval: scale it to the gap (rate × gap)
+        scale = dt[gap] / nominal
+        dth, dv = dth.copy(), dv.copy()
+        dth[gap + 1] *= scale[:, None]
+        dv[gap + 1] *= scale[:, None]
+    return t, np.ascontiguousarray(dth), np.ascontiguousarray(dv), {"bridged_gaps": int(gap.size),
+                                                                      "rate_hz": 1.0 / nominal, **window}
