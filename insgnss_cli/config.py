@@ -295,6 +295,12 @@ class GnssCfg(_Strict):
     pos_error_correlated_fraction: float = Field(1.0, gt=0, le=1, description=(
         "Share f of the position error variance that is time-correlated with pos_error_tau_s (1). Example: 0.5"))
     use_velocity: bool = Field(True, description="LC: use the GNSS velocity as well as the position. Example: true")
+    height: Literal["ellipsoidal", "msl"] = Field("ellipsoidal", description=(
+        "Height of the LC position input (gnss.source bestpos/text, e.g. a trial.gnss_text .pos): ellipsoidal, or "
+        "msl (above mean sea level; converted with h = H + gnss.geoid_undulation_m). Example: msl"))
+    geoid_undulation_m: float | None = Field(None, description=(
+        "Geoid undulation N, m, for gnss.height msl (RTKLIB prints it as the difference of its ellipsoidal and "
+        "geodetic height outputs). Example: 36.7"))
     # The velocity refers to this long before its time tag: RTKLIB's kinematic filter reports a
     # velocity that lags its position (drive_0708: 0.125 s, from position differences).
     velocity_latency_s: float = Field(0.0, ge=0, le=1.0, description=(

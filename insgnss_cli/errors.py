@@ -7,7 +7,7 @@ class InputError(Exception):
     """Bad input file, bad configuration or empty data: the message names what and where."""
 
     def __init__(self, message: str, where: str | None = None) -> None:
-        self.where = where
+        self.where, self.message = where, message
         super().__init__(f"{where}: {message}" if where else message)
 
 

@@ -82,7 +82,32 @@ def _evaluate(solution: dict, reference: dict | None, cfg: Config, t0: float, wi
             span = f"reference {t[0]:.3f} … {t[-1]:.3f} s" if len(t) else "reference empty"
             warnings.append(f"{exc} ({span}, solution {solution['t'][0]:.3f} … "
                             f"{solution['t'][-1]:.3f} s GPS): no error statistics")
+    if errors is not None:
+        note = height_datum_note(errors.pos_enu[:, 2])
+        if note is not None and note not in warnings:
+            warnings.append(note)
     return errors, (outage_drift(errors, windows_abs) if errors is not None else [])
+
+
+# a constant Up error this large, with a scatter this small beside it, is a height datum
+# (MSL against ellipsoidal: |N| ≤ 107 m on Earth), not a filter error
+DATUM_OFFSET_MIN_M = 3.0
+DATUM_OFFSET_MAX_M = 110.0
+
+
+def height_datum_note(up_error_m: np.ndarray) -> str | None:
+    """A warning when solution − reference heights differ by a constant of a geoid undulation's size
+    (one of the two is above mean sea level), None otherwise."""
+    up = np.asarray(up_error_m, dtype=float)
+    up = up[np.isfinite(up)]
+    if len(up) < 10:
+        return None
+    mean, scatter = float(np.mean(up)), float(np.std(up))
+    if not (DATUM_OFFSET_MIN_M <= abs(mean) <= DATUM_OFFSET_MAX_M and scatter < 0.2 * abs(mean)):
+        return None
+    return (f"height: the solution sits a constant {mean:+.1f} m (scatter {scatter:.1f} m) from the reference, the "
+            "size of a geoid undulation: one of them has heights above mean sea level (MSL), the other ellipsoidal — "
+            "declare an MSL reference with reference.height: msl and an MSL GNSS input with gnss.height: msl")
 
 
 class RunOutputs:

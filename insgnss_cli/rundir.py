@@ -38,25 +38,55 @@ def clean_stale(dest: Path) -> None:
             shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
 
 
-def check_replaceable(dest: Path, what: str = "output.dir") -> None:
-    """``dest`` must be absent, empty, or an earlier insgnss run folder (never a user's folder)."""
+# what each kind of folder holds, by the files that mark it (the marker file names its kind; a
+# folder from before the marker named it is told by these)
+KIND_FILES = {"batch": ("table.json", "scorecard.json"), "calibrate": ("calibration.json",),
+              "process": ("report.json", "solution.h5")}
+KIND_WORDS = {"batch": "sweep-alpha, compare or score", "calibrate": "calibrate", "process": "process"}
+
+
+def folder_kind(dest: Path) -> str | None:
+    """The kind of insgnss folder ``dest`` is (process, calibrate, batch), or None when it is none."""
+    marker = dest / MARKER
+    if marker.is_file():
+        text = marker.read_text(errors="replace").strip()
+        kind = text.rpartition(":")[2].strip() if ":" in text else None
+        if kind in KIND_FILES:
+            return kind
+    names = {p.name for p in dest.iterdir()}
+    for kind, files in KIND_FILES.items():  # batch first: its folder also holds the runs' files
+        if names & set(files):
+            return kind
+    return "process" if MARKER in names else None
+
+
+def check_replaceable(dest: Path, what: str = "output.dir", kind: str = "process") -> None:
+    """``dest`` must be absent, empty, or an earlier insgnss folder of the same ``kind`` (never a
+    user's folder, never another command's results)."""
     if not dest.exists():
         return
     if not dest.is_dir():
         raise InputError(f"{what} is a file, not a folder", str(dest))
     names = {p.name for p in dest.iterdir()} - {".cache"}
-    if names and MARKER not in names and not names & set(_RUN_FILES):
+    have = folder_kind(dest) if names else None
+    if names and have is None:
         raise InputError(f"{what} exists and holds files that are not an insgnss run "
                          f"({', '.join(sorted(names)[:3])}{', ...' if len(names) > 3 else ''}): choose another folder",
                          str(dest))
+    if have is not None and have != kind:
+        runs = sum(1 for p in dest.iterdir() if p.is_dir() and not p.name.startswith("."))
+        inside = f", {runs} run folder{'s' if runs != 1 else ''}" if runs else ""
+        theirs = ", ".join(sorted(names & set(KIND_FILES[have])))
+        raise InputError(f"{what} holds the results of {KIND_WORDS[have]} ({theirs}{inside}); {KIND_WORDS[kind]} "
+                         f"would replace the folder and delete them: choose another {what} or remove it", str(dest))
     if not os.access(dest, os.W_OK | os.X_OK):
         raise InputError(f"{what} is not writable", str(dest))
 
 
-def _prepare(dest: Path, what: str, replace: bool = True) -> Path:
+def _prepare(dest: Path, what: str, kind: str, replace: bool = True) -> Path:
     dest = Path(dest)
     if replace:
-        check_replaceable(dest, what)
+        check_replaceable(dest, what, kind)
     elif dest.exists() and not dest.is_dir():
         raise InputError(f"{what} is a file, not a folder", str(dest))
     try:
@@ -71,15 +101,16 @@ def _prepare(dest: Path, what: str, replace: bool = True) -> Path:
     tmp = dest.parent / f".{dest.name}.part-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
-    (tmp / MARKER).write_text("insgnss run folder\n")
+    (tmp / MARKER).write_text(f"insgnss run folder: {kind}\n")
     return tmp
 
 
 @contextmanager
-def run_folder(dest: Path, what: str = "output.dir") -> Iterator[Path]:
-    """Yield a temporary folder to write a whole run into; on success it replaces ``dest``."""
+def run_folder(dest: Path, what: str = "output.dir", kind: str = "process") -> Iterator[Path]:
+    """Yield a temporary folder to write a whole run of ``kind`` (process, calibrate) into; on
+    success it replaces ``dest`` (refused up front when ``dest`` holds another kind's results)."""
     dest = Path(dest)
-    tmp = _prepare(dest, what)
+    tmp = _prepare(dest, what, kind)
     try:
         yield tmp
         if (dest / ".cache").is_dir() and not (tmp / ".cache").exists():
@@ -101,7 +132,7 @@ def published_files(dest: Path, marker: str, what: str = "output folder") -> Ite
     """Yield a temporary folder for a batch command's own files; on success each entry replaces
     its namesake in ``dest`` (which keeps the runs inside it), ``marker`` last."""
     dest = Path(dest)
-    tmp = _prepare(dest, what, replace=False)
+    tmp = _prepare(dest, what, "batch", replace=False)
     try:
         yield tmp
         dest.mkdir(parents=True, exist_ok=True)

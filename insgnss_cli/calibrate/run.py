@@ -336,7 +336,7 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
         "moving_gnss_epochs": moving,
     }
     calibrated = calibrated_mapping(data, written, cfg, out_dir)
-    with run_folder(out_dir) as tmp:
+    with run_folder(out_dir, kind="calibrate") as tmp:
         (tmp / "calibration.json").write_text(json.dumps(result, indent=1, allow_nan=False) + "\n")
         (tmp / "calibrated.yaml").write_text(
             "# insgnss calibrate: the config with the calibrated values filled in (calibration.json)\n"

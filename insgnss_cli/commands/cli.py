@@ -195,26 +195,30 @@ def process(
         raise InputError("give a CONFIG.yaml (or --print-schema)")
     cfg, data = load_config(config, set_)
     from insgnss_cli.paths import check_output_dir
+    from insgnss_cli.rundir import check_replaceable
 
     check_output_dir(cfg.output.dir)
-    from insgnss_cli.evaluate.report import rich_table, smoothed_view
+    check_replaceable(cfg.output.dir)  # before the run, not after it: another command's results stay
+    from insgnss_cli.evaluate.report import rich_table, smoothed_view, timing_sentence
     from insgnss_cli.pipeline import run
     from insgnss_cli.progress import announce_compilation, process_progress
 
     announce_compilation()
     with process_progress(err_console) as progress:
         res = run(cfg, yaml.safe_dump(data, sort_keys=False), progress)
+    health = res.report["health"]
+    colour = {"ok": "green", "degraded": "yellow"}.get(health["verdict"], "red")
+    console.print(f"health: [{colour}]{health['verdict']}[/{colour}]"
+                  + (f" — {health['messages'][0]}" if health["verdict"] != "ok" and health["messages"] else ""),
+                  highlight=False, soft_wrap=True)
     smoothed = smoothed_view(res.report)
     console.print(rich_table(res.report, "forward" if smoothed else ""))
     if smoothed is not None:
         console.print(rich_table(smoothed, "smoothed"))
-    t = res.report["timing"]
-    wall = t.get("command_s") or t["wall_s"]  # the whole command, start-up included
-    console.print(f"wrote {res.out_dir}: {len(res.files)} files; {t['data_s']:.0f} s of data in {wall:.2f} s "
-                  f"({t['data_s'] / wall:.0f}× real time; filter loop {t['loop_s']:.2f} s)", highlight=False)
+    console.print(f"wrote {res.out_dir}: {len(res.files)} files; {timing_sentence(res.report['timing'])}",
+                  highlight=False)
     for w in res.report.get("warnings", []):  # what the run dropped or doubted (report.json warnings)
         err_console.print(f"[yellow]warning:[/yellow] {w}", highlight=False, soft_wrap=True)
-    health = res.report["health"]
     if health["verdict"] != "ok":
         for m in health["messages"]:
             err_console.print(f"[yellow]warning:[/yellow] {m}", highlight=False, soft_wrap=True)

@@ -37,6 +37,7 @@ from insgnss_cli.nav.frames import euler_to_q_b_e, quat_to_dcm
 
 DEG = math.pi / 180.0
 
+PRECISE_HEADING_SIGMA_DEG = 3.0  # a slow mover's GNSS heading this good is good enough to start
 
 @dataclass
 class Initial:
@@ -62,15 +63,37 @@ def _meas_enu_velocity(meas: list[LcMeasurement]) -> tuple[np.ndarray, np.ndarra
 
 def initialize(t_imu: np.ndarray, dtheta_b: np.ndarray, dvel_b: np.ndarray, meas: list[LcMeasurement],
                reference: dict | None, cfg: AlignmentCfg, errors: ImuErrorsSI, layout: StateLayout,
-               lever_b: np.ndarray, reference_lever_b: np.ndarray | None = None) -> Initial:
+               lever_b: np.ndarray, reference_lever_b: np.ndarray | None = None, t0: float | None = None) -> Initial:
     """Alignment and P0 for the filter (see module docstring). ``reference_lever_b``: where the
-    reference point lies from the IMU in the body frame (mode ``reference``)."""
+    reference point lies from the IMU in the body frame (mode ``reference``); ``t0``: the time
+    messages count from (the trial's first IMU sample, the config's time base; default t_imu[0]).
+
+    Defaults that do not fit the data give way with a warning (``info["warnings"]``) instead of a
+    refusal, when the user did not set them: the default static mode becomes kinematic when the
+    IMU moves in the static span, the default ``min_speed_m_s`` a heading-σ criterion when the
+    GNSS speed never reaches it (a pedestrian). Set keys are kept, and a refusal names them."""
+    t_ref = float(t_imu[0] if t0 is None else t0)
     info: dict = {"mode": cfg.mode}
+    warnings: list[str] = []
     roll = pitch = None
     bg_static = static_f_b = None
     t_min = t_imu[0]
     if cfg.mode == "static":
-        lev = level(t_imu, dtheta_b, dvel_b, span_s=cfg.static_span_s)
+        try:
+            lev = level(t_imu, dtheta_b, dvel_b, span_s=cfg.static_span_s)
+        except InputError as exc:
+            a, b = t_imu[0] - t_ref, t_imu[0] - t_ref + cfg.static_span_s
+            if "mode" in cfg.model_fields_set:
+                raise InputError(f"static alignment over {a:.1f}–{b:.1f} s (seconds after the trial's first IMU "
+                                 f"sample): {exc.message}; set alignment.static_span_s to a still span at the "
+                                 "start, or alignment.mode: kinematic for a moving start",
+                                 "alignment.mode") from None
+            warnings.append(f"alignment: the default static leveling over {a:.1f}–{b:.1f} s was refused "
+                            f"({exc.message}); aligned kinematically instead (roll = pitch = 0, σ 5°): set "
+                            "alignment.mode (kinematic, or static with alignment.static_span_s) to choose")
+            cfg = cfg.model_copy(update={"mode": "kinematic"})
+            info["mode"] = "kinematic"
+    if cfg.mode == "static":
         roll, pitch = lev.roll, lev.pitch
         t_min = lev.t_end
         bg_static = _static_gyro_bias(t_imu, dtheta_b, lev, meas)
@@ -91,7 +114,16 @@ def initialize(t_imu: np.ndarray, dtheta_b: np.ndarray, dvel_b: np.ndarray, meas
         roll, pitch = cfg.roll_deg * DEG, cfg.pitch_deg * DEG
     elif heading is None:
         t_v, v_enu, sig = _meas_enu_velocity(usable)
-        kh = kinematic_heading(t_v, v_enu, sig, cfg.min_speed_m_s)
+        try:
+            kh = kinematic_heading(t_v, v_enu, sig, cfg.min_speed_m_s)
+        except InputError as exc:
+            if "min_speed_m_s" in cfg.model_fields_set:
+                raise InputError(f"{exc.message.partition(';')[0]}: lower alignment.min_speed_m_s, or give "
+                                 "alignment.heading_deg", "alignment.min_speed_m_s") from None
+            kh = kinematic_heading(t_v, v_enu, sig, max_sigma_rad=PRECISE_HEADING_SIGMA_DEG * DEG)
+            warnings.append(f"alignment: {exc.message.partition(';')[0]} (alignment.min_speed_m_s default): heading "
+                            f"from the first GNSS velocity with a heading σ ≤ {PRECISE_HEADING_SIGMA_DEG:g}° "
+                            f"instead, at {kh.t - t_ref:.1f} s ({kh.speed:.2f} m/s, σ {math.degrees(kh.sigma):.1f}°)")
         heading, heading_sigma = kh.heading, kh.sigma
         start = next(m for m in usable if m.t == kh.t)
         info.update({"heading_from": "GNSS velocity", "heading_speed_m_s": kh.speed})
@@ -99,6 +131,8 @@ def initialize(t_imu: np.ndarray, dtheta_b: np.ndarray, dvel_b: np.ndarray, meas
         roll = pitch = 0.0
     heading = heading + cfg.heading_error_deg * DEG
     info.update({"start_t": start.t, "heading_deg": math.degrees(heading) % 360.0})
+    if warnings:
+        info["warnings"] = warnings
     init = _state_at(t_imu, start, roll, pitch, heading, heading_sigma, bg_static, static_f_b, cfg, errors, layout,
                      lever_b, info)
     if cfg.mode == "reference":  # position and velocity from the reference too, at the start sample

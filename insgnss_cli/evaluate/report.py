@@ -359,12 +359,20 @@ def render_markdown(report: Mapping) -> str:
         lines += _outage_section(sm) + _nees_section(sm)
     lines += _estimates_section(report) + _health_section(report) + _innovation_section(report)
     lines += ["", "## Timing", ""]
-    lines += [
-        f"Data {_fmt(timing['data_s'], 1)} s, wall {_fmt(timing['wall_s'], 2)} s, "
-        f"realtime factor {_fmt(timing['realtime_factor'], 1)}.",
-        "",
-    ]
+    lines += [timing_sentence(timing) + ".", ""]
     return "\n".join(lines)
+
+
+def timing_sentence(timing: Mapping) -> str:
+    """The run's timing in one sentence, the same on the console and in report.md: the run (trial
+    loaded to report written: ``timing.wall_s``, ``realtime_factor``) and the whole command with its
+    start-up (``timing.command_s``, when known)."""
+    text = (f"{_fmt(timing['data_s'], 1)} s of data; the run {_fmt(timing['wall_s'], 2)} s "
+            f"({_fmt(timing['realtime_factor'], 0)}× real time; filter loop {_fmt(timing.get('loop_s'), 2)} s)")
+    if timing.get("command_s"):
+        text += (f", the whole command with start-up {_fmt(timing['command_s'], 2)} s "
+                 f"({_fmt(timing['data_s'] / timing['command_s'], 0)}×)")
+    return text
 
 
 def _write_text(path: Path, text: str) -> None:

@@ -114,15 +114,25 @@ def kinematic_heading(
     v_enu: np.ndarray,
     sigma_en_m_s: np.ndarray | float = 0.1,
     min_speed_m_s: float = 5.0,
+    max_sigma_rad: float | None = None,
 ) -> KinematicHeading:
-    """Heading at the first GNSS epoch with horizontal speed >= ``min_speed_m_s`` (eqs. 2.52-2.53).
+    """Heading at the first GNSS epoch with horizontal speed >= ``min_speed_m_s`` (eqs. 2.52-2.53);
+    with ``max_sigma_rad``, at the first epoch whose heading σ (eq. 2.53) is at most that instead
+    (a slow mover, e.g. a pedestrian, whose velocity is precise enough below the speed threshold).
 
     ``v_enu`` is (N, 2 or 3); ``sigma_en_m_s`` the 1-sigma of the east/north velocity, a scalar,
     (N,) or (N, 2).
     """
     t, v = np.asarray(t, dtype=float), np.asarray(v_enu, dtype=float)
     speed = np.hypot(v[:, 0], v[:, 1])
-    fast = np.flatnonzero(speed >= min_speed_m_s)
+    if max_sigma_rad is None:
+        fast = np.flatnonzero(speed >= min_speed_m_s)
+    else:
+        s = np.broadcast_to(np.asarray(sigma_en_m_s, dtype=float).reshape(-1, 1) if np.ndim(sigma_en_m_s) == 1
+                            else np.asarray(sigma_en_m_s, dtype=float), (len(speed), 2))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sig_h = np.sqrt(v[:, 1] ** 2 * s[:, 0] ** 2 + v[:, 0] ** 2 * s[:, 1] ** 2) / speed**2  # eq. 2.53
+        fast = np.flatnonzero((speed > 0) & (sig_h <= max_sigma_rad))
     if fast.size == 0:
         raise InputError(
             f"GNSS horizontal speed never reaches {min_speed_m_s:g} m/s (max {speed.max(initial=0.0):.2f} m/s); "

@@ -32,6 +32,7 @@ def gnss_measurements(trial: Trial, cfg: Config, t0: float, span_s: float,
     """LC measurements from the configured (or given) source, outage windows removed."""
     g = cfg.gnss
     source = source or g.source
+    check_windows(cfg, span_s)
     selection_info: dict = {}
     if source == "spp":
         # this run's SPP: of the configured systems/signals and the visibility-reduced set (the
@@ -48,6 +49,10 @@ def gnss_measurements(trial: Trial, cfg: Config, t0: float, span_s: float,
             raise InputError(f"gnss.source is 'text' but /gnss/pos comes from {pos.attrs.get('source')}", "gnss.source")
         ok = pos["sol_status"] == 0
         t, lat, lon, h, sig = pos["t"][ok], pos["lat"][ok], pos["lon"][ok], pos["h"][ok], pos["sigma_enu"][ok]
+        if g.height == "msl":  # h = H + N (as reference.height)
+            if g.geoid_undulation_m is None:
+                raise InputError("gnss.height is msl: give gnss.geoid_undulation_m (N, m)", "gnss.geoid_undulation_m")
+            h = h + g.geoid_undulation_m
         nsats = np.maximum(pos["nsats"][ok], 0)
         v_enu, sig_v, given = _matching_velocity(trial, t, g.vel_sigma_default_m_s)
         if g.vel_sigma_per_pos_sigma is not None:  # no σ from the source: the position's DOP
@@ -75,11 +80,27 @@ def gnss_measurements(trial: Trial, cfg: Config, t0: float, span_s: float,
             "sigma_floor_raised": floors, **selection_info}
     if removed_by_window:
         info["removed_by_processing_window"] = removed_by_window
+    if source != "spp" and g.height == "msl":
+        info["height"] = {"input": "msl", "geoid_undulation_m": g.geoid_undulation_m}
     if isinstance(cfg.reference, ReferenceCfg) and cfg.reference.datum_offset_enu_m is not None:
         info["reference_datum_offset_enu_m"] = list(reference_datum_offset(trial, cfg, t0))
     if not meas:
         raise InputError(f"no usable GNSS solutions from source {source!r}", "gnss.source")
     return meas, info
+
+
+def check_windows(cfg: Config, span_s: float) -> None:
+    """``gnss.outages`` (a list) and ``gnss.visibility`` windows must overlap the data: a window that
+    starts after its end (or ends before its start) is a unit slip (ms for s) or another trial's."""
+    g = cfg.gnss
+    lists = [("gnss.outages", [tuple(w) for w in g.outages])] if isinstance(g.outages, list) else []
+    lists.append(("gnss.visibility", [(w.start_s, w.end_s) for w in g.visibility]))
+    for key, windows in lists:
+        for a, b in windows:
+            if a >= span_s or b <= 0.0:
+                unit = "; the key is in seconds: was it given in ms?" if a >= span_s and a / 1000.0 < span_s else ""
+                raise InputError(f"window [{a:g}, {b:g}] s lies outside the data (0–{span_s:.1f} s after the "
+                                 f"trial's first IMU sample){unit}", key)
 
 
 def sigma_floor_counts(g, sig_pos: np.ndarray, sig_vel: np.ndarray, has_vel: np.ndarray) -> dict:

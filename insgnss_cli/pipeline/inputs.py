@@ -22,6 +22,7 @@ from insgnss_cli.store import Trial, input_record
 
 DEG = math.pi / 180.0
 MAX_BRIDGED_GAP_S = 0.05
+LARGE_TIME_OFFSET_S = 1.0  # an IMU time offset beyond this is more likely a unit slip than a clock
 
 
 def load_trial(cfg: Config) -> Trial:
@@ -54,20 +55,28 @@ def imu_in_body(trial: Trial, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.n
     imu = trial["imu"]
     t, dth, dv = imu["t"] + cfg.imu.time_offset_s, imu["dtheta"], imu["dvel"]
     window: dict = {}
+    if abs(cfg.imu.time_offset_s) > LARGE_TIME_OFFSET_S:
+        window["warnings"] = [f"imu.time_offset_s = {cfg.imu.time_offset_s:g} s is large for an IMU time offset "
+                              "(typically milliseconds to 0.1 s): the value is in seconds — was it meant in ms?"]
     if len(t) and (cfg.processing.start_s is not None or cfg.processing.end_s is not None):
         t_trial0 = float(t[0])
         a, b = cfg.processing.bounds(t_trial0)
         cut = (t >= a) & (t <= b)
+        window.update({"trial_t0": t_trial0, "processing_window_s": [cfg.processing.start_s or 0.0,
+                                                                     cfg.processing.end_s],
+                       "samples_cut": int((~cut).sum())})
+        if cut.sum() < 100:
+            end = "end" if cfg.processing.end_s is None else f"{cfg.processing.end_s:g}"
+            raise InputError(f"the processing window {cfg.processing.start_s or 0.0:g}–{end} s holds only "
+                             f"{int(cut.sum())} IMU samples; the trial's IMU data span 0–{t[-1] - t_trial0:.1f} s "
+                             "(seconds after its first IMU sample)", "processing")
         t, dth, dv = t[cut], dth[cut], dv[cut]
-        window = {"trial_t0": t_trial0, "processing_window_s": [cfg.processing.start_s or 0.0, cfg.processing.end_s],
-                  "samples_cut": int((~cut).sum())}
-        if len(t) < 100:
-            raise InputError(f"only {len(t)} IMU samples inside the processing window", "processing")
     bad = ~(np.isfinite(dth).all(axis=1) & np.isfinite(dv).all(axis=1))
     if bad.any():  # a damaged trial (the decoders drop such samples): dropped, the gap bridged or refused below
         k = int(np.argmax(bad))
-        window["warnings"] = [f"imu: {int(bad.sum())} samples with a non-finite increment dropped (first at "
-                              f"t = {t[k] - t[0]:.3f} s); the gap they leave is bridged or refused like any other"]
+        window.setdefault("warnings", []).append(
+            f"imu: {int(bad.sum())} samples with a non-finite increment dropped (first at t = {t[k] - t[0]:.3f} s); "
+            "the gap they leave is bridged or refused like any other")
         t, dth, dv = t[~bad], dth[~bad], dv[~bad]
     if len(t) < 100:
         raise InputError(f"only {len(t)} IMU samples", str(trial.path))

@@ -147,3 +147,25 @@ def reference_for(cfg: Config, trial: Trial, rate_hz: float | None = None,
     """The run's reference (``reference``) at no more than ``rate_hz``, and the warnings of its
     screening; ``t0``: the trial's first IMU time (default: read from the trial)."""
     return _reference_columns(cfg, trial, rate_hz=rate_hz, t0=t0)
+
+
+def reference_is_input(reference: dict | None, fix_t: np.ndarray, fix_r_e: np.ndarray) -> str | None:
+    """A warning when the reference is the filter's own GNSS input (the same positions at the same
+    epochs: median difference under 1 mm over at least 10 common epochs, e.g. one .pos file given as
+    both ``trial.gnss_text`` and ``trial.reference_file``); None otherwise."""
+    if reference is None or len(fix_t) < 10 or len(reference["t"]) < 10:
+        return None
+    t_ref = np.asarray(reference["t"], dtype=float)
+    k = np.clip(np.searchsorted(t_ref, fix_t), 0, len(t_ref) - 1)
+    same_t = np.abs(t_ref[k] - fix_t) < 1e-3
+    if same_t.sum() < 10:
+        return None
+    kk = k[same_t]
+    r_ref = geodetic_to_ecef(np.asarray(reference["lat"])[kk], np.asarray(reference["lon"])[kk],
+                             np.asarray(reference["h"])[kk])
+    d = np.linalg.norm(r_ref - fix_r_e[same_t], axis=1)
+    if not np.nanmedian(d) < 1e-3:
+        return None
+    return (f"reference: it is the filter's own GNSS input (the same positions at {int(same_t.sum())} common "
+            f"epochs, median difference {np.nanmedian(d) * 1e3:.2f} mm): the errors show how closely the filter "
+            "follows its input, not its accuracy; only the outage figures (gnss.outages) measure the INS")

@@ -19,7 +19,7 @@ from insgnss_cli.estimation.initialize import Initial
 from insgnss_cli.estimation.loop import LoopOutput
 from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.output import Results, RunOutputs
-from insgnss_cli.pipeline.reference import reference_for
+from insgnss_cli.pipeline.reference import reference_for, reference_is_input
 from insgnss_cli.pipeline.solution import estimated_report, smoothed_solution, solution_columns
 from insgnss_cli.rundir import run_folder
 from insgnss_cli.store import Trial
@@ -39,6 +39,7 @@ class RunContext:
     imu_info: dict
     reference: dict | None  # read before the loop only for a reference alignment
     ref_warnings: list[str]
+    fixes: tuple[np.ndarray, np.ndarray]  # (t, r_e) of the GNSS positions the filter used (LC)
 
 
 def publish(cfg: Config, config_text: str, run: RunContext, loop: LoopOutput, wall0: float,
@@ -62,7 +63,10 @@ def publish(cfg: Config, config_text: str, run: RunContext, loop: LoopOutput, wa
             if reference is None:
                 reference, ref_warnings = reference_for(cfg, trial, run.rate_hz, t0)
             out.reference = reference
-            out.warnings += run.imu_info.get("warnings", []) + ref_warnings
+            out.warnings += run.imu_info.get("warnings", []) + run.init.info.pop("warnings", []) + ref_warnings
+            same = reference_is_input(reference, *run.fixes)
+            if same is not None:
+                out.warnings.append(same)
             trial.release("reference")  # the run keeps the thinned copy
             if smoothed is not None:
                 out.add_smoothed(smoothed)

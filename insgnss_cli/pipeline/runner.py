@@ -46,7 +46,7 @@ def run(cfg: Config, config_text: str = "", progress: Callable[[float, float, in
                                else (None, []))
     trial.release("imu")  # the run keeps the body-frame copies
     init = initialize(t, dth, dv, meas, reference, cfg.alignment, errors, layout, lever,
-                      np.asarray(cfg.output.reference_lever_arm_m, dtype=float))
+                      np.asarray(cfg.output.reference_lever_arm_m, dtype=float), t0)
     es = cfg.filter.estimate_sigma  # estimated parameters (filter.estimate, estimation/states.py)
     parameter_prior(init, layout, es.lever_arm_m, es.time_offset_s, es.mounting_deg * DEG)
     epochs, clock0, tc_model = run_epochs(trial, cfg, layout, lever, meas, (t, dth, dv), t0, span, t[init.k_start],
@@ -59,13 +59,15 @@ def run(cfg: Config, config_text: str = "", progress: Callable[[float, float, in
                       (u.alpha, u.beta, u.kappa) if cfg.filter.kind == "ukf" else None, smooth=cfg.smoother.enabled,
                       progress=progress)
     loop_s = time.perf_counter() - t_loop
+    fixes = [m for m in meas if m.r_e is not None] if cfg.filter.coupling == "lc" else []
+    fixes = (np.array([m.t for m in fixes]), np.array([m.r_e for m in fixes]).reshape(-1, 3))
     del t, dth, dv, epochs, meas  # the IMU samples and the measurement models are done with (memory)
     if tc_model is not None:
         gnss_info["clock_steps_absorbed"] = tc_model.steps
     if layout.isb_systems and len(loop.clock):
         gnss_info["isb_estimated_m"] = isb_report(layout, loop)
     context = RunContext(trial, layout, init, t0, rate, {"lever": lever, "dt_imu": cfg.imu.time_offset_s}, gnss_info,
-                         imu_info, reference, ref_warnings)
+                         imu_info, reference, ref_warnings, fixes)
     return publish(cfg, config_text, context, loop, wall0, loop_s)
 
 
