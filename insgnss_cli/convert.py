@@ -2,7 +2,8 @@
 
 Precedence when several inputs provide the same group: an explicitly given IMU (``--adis``,
 ``--imu-text``), GNSS (``--gnss-text``) or reference (``--reference``) file replaces what the
-NovAtel logs carry for that group; the replaced messages are reported as skipped.
+NovAtel logs carry for that group; the replaced messages are reported as skipped. Base-station
+files (``--base``) are decoded by the same readers into ``/base/*`` (:mod:`insgnss_cli.basestation`).
 """
 
 from __future__ import annotations
@@ -32,10 +33,13 @@ class Sources:
     reference_format: str | None = None
     gps_week: int | None = None
     imu_type: str | None = None
+    base: list[Path] = field(default_factory=list)  # a base station's receiver files (RTK/PPK)
+    base_position: str | None = None  # "X,Y,Z" ECEF m
+    base_position_llh: str | None = None  # "LAT_DEG,LON_DEG,H_M"
 
     def files(self) -> list[Path]:
         extra = [self.adis, self.imu_text, self.gnss_text, self.reference_file]
-        return [Path(p) for p in [*self.novatel, *extra] if p is not None]
+        return [Path(p) for p in [*self.novatel, *extra, *self.base] if p is not None]
 
 
 @dataclass
@@ -104,6 +108,13 @@ def decode_sources(src: Sources, progress=None) -> ConvertResult:
     ``progress(n_bytes)`` is called after each input file with its size."""
     if not src.files():
         raise InputError("no input files given")
+    if (src.base_position is not None or src.base_position_llh is not None) and not src.base:
+        raise InputError("--base-position/--base-position-llh need --base (the base station's files)")
+    if src.base and not (src.novatel or src.adis or src.imu_text or src.gnss_text or src.reference_file):
+        raise InputError("--base needs the rover's files too")
+    from insgnss_cli.basestation import given_position
+
+    given = given_position(src.base_position, src.base_position_llh)  # checked before any decoding
     done = progress or (lambda n: None)
     report: dict = {}
     groups: dict[str, Group] = {}
@@ -172,7 +183,19 @@ def decode_sources(src: Sources, progress=None) -> ConvertResult:
         done(_size(src.reference_file))
     if not any(len(g) for g in groups.values()):
         raise InputError("no usable data in the inputs (" + ", ".join(p.name for p in src.files()) + ")")
-    return ConvertResult(groups, report, _warnings(report))
+    warnings = _warnings(report)
+    if src.base:
+        from insgnss_cli.basestation import decode_base
+
+        def decode(files: list[Path]) -> tuple[dict[str, Group], dict, list[str]]:
+            res = decode_sources(Sources(novatel=list(files), gps_week=_gps_week(src, groups),
+                                         imu_type=src.imu_type), progress)
+            return res.groups, res.report, [f"base: {w}" for w in res.warnings]
+
+        base_groups, report["base"], base_warnings = decode_base(src.base, given, groups, decode)
+        groups.update(base_groups)
+        warnings += base_warnings
+    return ConvertResult(groups, report, warnings)
 
 
 _ANOMALY_KEYS = ("bad_crc", "resyncs", "bytes_skipped", "truncated", "time_nonfinite", "time_outliers", "nonfinite",

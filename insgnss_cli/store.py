@@ -315,7 +315,8 @@ def validate_groups(groups: dict[str, Group], where: str) -> None:
     """Check every schema group read from a file; InputError naming the dataset otherwise.
 
     Required columns present, dtypes castable (read columns cast to the schema's), widths, equal
-    lengths, time columns ``t`` finite and non-decreasing, /gnss/epochs consistent with /gnss/obs.
+    lengths, time columns ``t`` finite and non-decreasing, /gnss/epochs consistent with /gnss/obs
+    (and /base/epochs with /base/obs).
     """
     for name, g in groups.items():
         spec = GROUPS.get(name)
@@ -355,15 +356,17 @@ def validate_groups(groups: dict[str, Group], where: str) -> None:
             back = np.flatnonzero(np.diff(t) < 0)
             if back.size:
                 raise InputError(f"time goes backwards at row {int(back[0]) + 1} ({back.size} times)", ds)
-    obs, ep = groups.get("gnss/obs"), groups.get("gnss/epochs")
-    if obs is not None and ep is not None and len(obs) and len(ep):
+    for rx in ("gnss", "base"):  # the rover's observations and a base station's (the same layout)
+        obs, ep = groups.get(f"{rx}/obs"), groups.get(f"{rx}/epochs")
+        if obs is None or ep is None or not len(obs) or not len(ep):
+            continue
         off, cnt = _column(ep, "offset"), _column(ep, "count")
         if off is not None and cnt is not None and len(off):
             if (off < 0).any() or (cnt < 0).any() or int((off + cnt).max()) > len(obs):
-                raise InputError(f"offsets/counts point outside /gnss/obs ({len(obs)} rows)", f"{where}:/gnss/epochs")
+                raise InputError(f"offsets/counts point outside /{rx}/obs ({len(obs)} rows)", f"{where}:/{rx}/epochs")
         e = _column(obs, "epoch")
         if e is not None and len(e) and (int(e.min()) < 0 or int(e.max()) >= len(ep)):
-            raise InputError(f"epoch index outside /gnss/epochs ({len(ep)} rows)", f"{where}:/gnss/obs/epoch")
+            raise InputError(f"epoch index outside /{rx}/epochs ({len(ep)} rows)", f"{where}:/{rx}/obs/epoch")
 
 
 class _Released(Group):

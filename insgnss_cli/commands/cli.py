@@ -59,6 +59,17 @@ def convert(
     imu_type: str | None = typer.Option(
         None, "--imu-type", help="NovAtel IMU type for RAWIMU/RAWIMUS logs (which do not carry it), e.g. ADIS16488."
     ),
+    base: list[Path] = typer.Option(
+        None, "--base", help="A base station's file (RTK/PPK), any format the rover's may be (RINEX obs/nav, UBX, "
+        "NovAtel, RTCM 3): its observations go to /base/obs, its ephemerides join the trial's. Repeat for several."
+    ),
+    base_position: str | None = typer.Option(
+        None, "--base-position", help="Base antenna position X,Y,Z (ECEF m). Default: RTCM 1005/1006 of the base "
+        "stream, else its RINEX header's APPROX POSITION XYZ, else the average of its own SPP (with a warning)."
+    ),
+    base_position_llh: str | None = typer.Option(
+        None, "--base-position-llh", help="Base antenna position LAT_DEG,LON_DEG,H_M (WGS84, ellipsoidal height)."
+    ),
 ) -> None:
     """Decode logs into an HDF5 trial (docs/conventions.md). Unusable parts are counted, never merged."""
     from insgnss_cli.convert import Sources
@@ -67,7 +78,8 @@ def convert(
     src = Sources(
         novatel=list(novatel_logs or []), adis=adis, imu_text=imu_text, imu_format=imu_format,
         gnss_text=gnss_text, gnss_format=gnss_format, reference_file=reference,
-        reference_format=reference_format, gps_week=gps_week, imu_type=imu_type,
+        reference_format=reference_format, gps_week=gps_week, imu_type=imu_type, base=list(base or []),
+        base_position=base_position, base_position_llh=base_position_llh,
     )
     from insgnss_cli.paths import check_output_file
 

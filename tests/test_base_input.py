@@ -1,0 +1,200 @@
+"""``insgnss convert --base``: a base station's observations, navigation data and position in the trial.
+
+Real pair: GEONET 0759 (rover) and 3040 (base), RINEX 2.10, 120 epochs of 30 s
+(rinex-samples/README.md: base ECEF (−3978241.958, 3382840.234, 3649900.853) m, its header ~2 m off).
+Golden observation values are read from the file text by the small fixed-column reader below
+(RINEX 2.11 Table A1: F14.3 + LLI + SSI per 16 columns), not by insgnss.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import shared_file
+from test_hostile_inputs import check_stderr, run
+
+from insgnss_cli.convert import Sources, convert
+from insgnss_cli.nav.earth import ecef_to_geodetic
+from insgnss_cli.store import Trial
+
+ROVER = "rinex-samples/geonet-0759/07590920.05"
+BASE = "rinex-samples/geonet-3040/30400920.05"
+BASE_XYZ = (-3978241.958, 3382840.234, 3649900.853)
+HEADER_XYZ = (-3978242.4348, 3382841.1715, 3649902.7667)  # 3040's APPROX POSITION XYZ line
+BASE_ARG = ",".join(f"{v}" for v in BASE_XYZ)
+
+
+def rinex2_text_values(path: Path) -> dict[tuple[float, int, str], float]:
+    """{(seconds of day, PRN, type): value} of a single-system GPS RINEX 2 file with ≤ 5 types."""
+    lines = path.read_text().splitlines()
+    end = next(i for i, ln in enumerate(lines) if "END OF HEADER" in ln)
+    types = next(ln for ln in lines[:end] if "# / TYPES OF OBSERV" in ln)[6:60].split()
+    out: dict = {}
+    i = end + 1
+    while i < len(lines):
+        ep = lines[i]
+        if int(ep[26:29]) > 1:  # an event (flag 2-5): the count is of header records that follow
+            i += 1 + int(ep[29:32])
+            continue
+        sod = round(int(ep[9:12]) * 3600 + int(ep[12:15]) * 60 + float(ep[15:26]), 4)
+        n = int(ep[29:32])
+        sats = ep[32:68]
+        i += 1
+        while len(sats) < 3 * n:  # continuation lines of the satellite list
+            sats += lines[i][32:68]
+            i += 1
+        for k in range(n):
+            prn = int(sats[3 * k + 1 : 3 * k + 3])
+            rec = lines[i].ljust(80)
+            i += 1
+            for j, name in enumerate(types):
+                field = rec[16 * j : 16 * j + 14]
+                if field.strip():
+                    out[(sod, prn, name)] = float(field)
+    return out
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory) -> Trial:
+    out = tmp_path_factory.mktemp("base") / "rb.h5"
+    src = Sources(novatel=[shared_file(ROVER + "o"), shared_file(ROVER + "n")], base=[shared_file(BASE + "o")],
+                  base_position=BASE_ARG)
+    convert(src, out)
+    return Trial(out)
+
+
+def test_base_observations_are_the_file_values(pair):
+    """/base/obs holds every L1/C1/L2/P2 value of 30400920.05o, on its own 120 epochs."""
+    golden = rinex2_text_values(shared_file(BASE + "o"))
+    ep = pair["base/epochs"]
+    assert len(ep) == 120
+    obs = pair["base/obs"]
+    sod = np.asarray(obs["t"]) % 86400.0
+    sig = np.asarray(obs["signal"])
+    # RINEX 2 GPS: C1 with L1 → C1C, P2 with L2 → C2W; adr = −(RINEX phase)
+    pairs = {b"C1C": ("C1", "L1"), b"C2W": ("P2", "L2")}
+    got = {}
+    for s, p, code, psr, adr in zip(sod.round(4), obs["prn"], sig, obs["psr"], obs["adr"], strict=True):
+        c, ph = pairs[bytes(code)]
+        if math.isfinite(psr):
+            got[(float(s), int(p), c)] = float(psr)
+        if math.isfinite(adr):
+            got[(float(s), int(p), ph)] = -float(adr)
+    assert len(golden) > 4000
+    assert got.keys() == golden.keys()
+    worst = max(abs(got[k] - v) for k, v in golden.items())
+    assert worst < 5e-4  # F14.3 resolution: 1 mm / 1e-3 cycle
+
+
+def test_base_position_given_and_trial_layout(pair):
+    pos = pair["base/position"]
+    assert pos.attrs["source"] == "given"
+    np.testing.assert_array_equal(pos["r_e"][0], BASE_XYZ)
+    assert pos["sigma_m"][0] == 0.0
+    assert len(pair["gnss/epochs"]) == 120 and len(pair["base/epochs"]) == 120
+    assert pair.decode_report["base"]["common_epochs"] == 120
+
+
+def test_base_navigation_merged_once(tmp_path):
+    """The base's nav file joins the rover's ephemerides: rows of both, each (system, PRN, toe) once."""
+    rover_only = tmp_path / "r.h5"
+    convert(Sources(novatel=[shared_file(ROVER + "o"), shared_file(ROVER + "n")]), rover_only)
+    both = tmp_path / "rb.h5"
+    convert(Sources(novatel=[shared_file(ROVER + "o"), shared_file(ROVER + "n")],
+                    base=[shared_file(BASE + "o"), shared_file(BASE + "n")], base_position=BASE_ARG), both)
+    base_nav = tmp_path / "b.h5"
+    convert(Sources(novatel=[shared_file(BASE + "n")]), base_nav)
+    a, b, m = (Trial(p)["gnss/ephemeris"] for p in (rover_only, base_nav, both))
+    keys = {(int(s), int(p), float(t)) for x in (a, b) for s, p, t in zip(x["system"], x["prn"], x["t_oe"],
+                                                                            strict=True)}
+    got = [(int(s), int(p), float(t)) for s, p, t in zip(m["system"], m["prn"], m["t_oe"], strict=True)]
+    assert len(got) == len(set(got)) == len(keys)
+    assert set(got) == keys
+
+
+def test_base_position_from_rinex_header_warns(capsys, tmp_path):
+    code, _, err = run(capsys, "convert", shared_file(ROVER + "o"), shared_file(ROVER + "n"),
+                       "--base", shared_file(BASE + "o"), "-o", tmp_path / "t.h5")
+    assert code == 0, err
+    warnings = check_stderr(err, code)
+    assert any("APPROX POSITION XYZ" in w and "metres off" in w for w in warnings), warnings
+    pos = Trial(tmp_path / "t.h5")["base/position"]
+    assert pos.attrs["source"] == "rinex-header"
+    np.testing.assert_array_equal(pos["r_e"][0], HEADER_XYZ)
+    assert pos["sigma_m"][0] >= 2.0  # the header is ~2 m off the surveyed position
+    assert np.linalg.norm(pos["r_e"][0] - BASE_XYZ) < 3 * pos["sigma_m"][0]
+
+
+def test_base_position_llh_given(capsys, tmp_path):
+    lat, lon, h = ecef_to_geodetic(np.array(BASE_XYZ))
+    arg = f"{math.degrees(lat):.10f},{math.degrees(lon):.10f},{h:.4f}"
+    code, _, err = run(capsys, "convert", shared_file(ROVER + "o"), "--base", shared_file(BASE + "o"),
+                       "--base", shared_file(BASE + "n"), "--base-position-llh", arg, "-o", tmp_path / "t.h5")
+    assert code == 0, err
+    pos = Trial(tmp_path / "t.h5")["base/position"]
+    assert pos.attrs["source"] == "given" and pos["sigma_m"][0] == 0.0
+    assert np.linalg.norm(pos["r_e"][0] - BASE_XYZ) < 1e-3  # 1e-10° ≈ 1e-5 m, 1e-4 m in height
+
+
+def test_base_position_from_spp_average(capsys, tmp_path):
+    """No header position (zeros, as many writers leave it): the base's own SPP averaged, within its σ·3."""
+    text = shared_file(BASE + "o").read_text().splitlines(keepends=True)
+    zero = f"{0.0:14.4f}" * 3
+    text = [f"{zero:<60}APPROX POSITION XYZ\n" if "APPROX POSITION XYZ" in ln else ln for ln in text]
+    base = tmp_path / "3040_nohdr.05o"
+    base.write_text("".join(text))
+    code, _, err = run(capsys, "convert", shared_file(ROVER + "o"), shared_file(ROVER + "n"), "--base", base,
+                       "-o", tmp_path / "t.h5")
+    assert code == 0, err
+    warnings = check_stderr(err, code)
+    assert any("single-point fixes" in w and "120 epochs" in w for w in warnings), warnings
+    pos = Trial(tmp_path / "t.h5")["base/position"]
+    assert pos.attrs["source"] == "spp-average"
+    assert pos.attrs["epochs_averaged"] > 100
+    sigma = float(pos["sigma_m"][0])
+    assert sigma >= 3.0
+    err_m = float(np.linalg.norm(pos["r_e"][0] - BASE_XYZ))
+    assert err_m < 3 * math.sqrt(3) * sigma, (err_m, sigma)
+
+
+@pytest.mark.parametrize(("extra", "needle"), [
+    (["--base-position", BASE_ARG, "--base-position-llh", "35,135,50"], "not both"),
+    (["--base-position", "1,2"], "three comma-separated numbers"),
+    (["--base-position", "1,2,nan"], "three comma-separated numbers"),
+    (["--base-position", "1000,2000,3000"], "physical range"),
+    (["--base-position-llh", "35.7,139.5,1e6"], "physical range"),
+    (["--base-position-llh", "135.7,39.5,50"], "outside ±90°"),
+])
+def test_bad_base_position_options(capsys, tmp_path, extra, needle):
+    code, _, err = run(capsys, "convert", shared_file(ROVER + "o"), "--base", shared_file(BASE + "o"), *extra,
+                       "-o", tmp_path / "t.h5")
+    assert code == 2
+    check_stderr(err, code)
+    assert needle in err and "--base-position" in err, err
+    assert not (tmp_path / "t.h5").exists()
+
+
+def test_base_without_common_epoch_names_both_spans(capsys, tmp_path):
+    master = shared_file("rinex-samples/gogps-yamatogawa/yamatogawa_master.obs")
+    code, _, err = run(capsys, "convert", shared_file(ROVER + "o"), "--base", master, "-o", tmp_path / "t.h5")
+    assert code == 2
+    check_stderr(err, code)
+    assert "no common epoch" in err and "rover GPS week 1316" in err and "base GPS week 1565" in err, err
+
+
+def test_base_without_observations(capsys, tmp_path):
+    code, _, err = run(capsys, "convert", shared_file(ROVER + "o"), "--base", shared_file(BASE + "n"),
+                       "-o", tmp_path / "t.h5")
+    assert code == 2
+    check_stderr(err, code)
+    assert "no GNSS observations in the base files" in err and "30400920.05n" in err
+
+
+def test_base_position_without_base(capsys, tmp_path):
+    code, _, err = run(capsys, "convert", shared_file(ROVER + "o"), "--base-position", BASE_ARG,
+                       "-o", tmp_path / "t.h5")
+    assert code == 2
+    assert "need --base" in err
