@@ -16,8 +16,8 @@ import numpy as np
 from common import bench_cache, made  # this folder is on sys.path when run as a script
 
 from insgnss_cli.decode.rinex import read_rinex
+from insgnss_cli.encode.rinex import write_rinex_obs
 from insgnss_cli.schema import SYSTEMS
-from insgnss_cli.simulate.rinex_writer import write_rinex_obs
 
 EPOCHS = int(os.environ.get("INSGNSS_BENCH_RINEX_EPOCHS", "14000"))
 CONSTELLATION = [  # system, satellites, signals

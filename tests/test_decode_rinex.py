@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from insgnss_cli.decode.rinex import read_rinex, sniff_rinex
+from insgnss_cli.encode.rinex import write_rinex_nav, write_rinex_obs
 from insgnss_cli.errors import InputError
 from insgnss_cli.gnss.ephemeris import nominal_gps_ephemeris
 from insgnss_cli.gnss.signals import carrier_frequency_hz
 from insgnss_cli.schema import NAV_SOURCES, SYSTEMS, make_group
-from insgnss_cli.simulate.rinex_writer import write_rinex_nav, write_rinex_obs
 from tests.conftest import shared_file
 
 GEONET_O = "rinex-samples/geonet-0759/07590920.05o"

@@ -402,16 +402,35 @@ def calibrate(
 
 @app.command()
 def export(
-    source: Path = typer.Argument(..., help="A process run folder, or its solution.h5."),
-    format_: str = typer.Option(None, "--format", help="kml | geojson | pos | csv (default: from -o's suffix)."),
+    source: Path = typer.Argument(..., help="A process run folder or its solution.h5, or a trial .h5 (for rinex)."),
+    format_: str = typer.Option(
+        None, "--format", help="kml | geojson | pos | csv for a solution (default: from -o's suffix); rinex for a "
+        "trial (the default for one): RINEX 3.04 rover.obs, base.obs and nav.rnx in the -o folder."),
     solution: str = typer.Option(
         None, "--solution", help="forward | smoothed (default: smoothed when the run has it)."),
-    output: Path = typer.Option(..., "-o", "--output", help="Output file."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output file (a folder for --format rinex)."),
 ) -> None:
-    """Export a run's solution as KML, GeoJSON, RTKLIB .pos or CSV (docs/export-formats.md)."""
-    from insgnss_cli.commands.export import export_solution, format_from_suffix
+    """Export a run's solution as KML, GeoJSON, RTKLIB .pos or CSV, or a trial's observations and navigation as
+    RINEX 3.04 (docs/export-formats.md)."""
+    from insgnss_cli.commands.export import export_solution, format_from_suffix, source_kind
 
-    fmt = format_ or format_from_suffix(output)
+    kind = source_kind(source)
+    fmt = (format_ or ("rinex" if kind == "trial" else format_from_suffix(output))).lower()
+    if kind != "other" and (fmt == "rinex") != (kind == "trial"):  # "other": the reader says what is wrong
+        raise InputError(f"--format {fmt} does not apply to a {kind}: --format rinex exports a trial (TRIAL.h5 of "
+                         f"insgnss convert), kml, geojson, pos and csv a run's solution", str(source))
+    if fmt == "rinex":
+        if solution is not None:
+            raise InputError("--solution applies to a run's solution, not to a trial's RINEX export")
+        from insgnss_cli.commands.export_rinex import export_trial_rinex
+
+        r = export_trial_rinex(source, output)
+        for w in r["warnings"]:
+            err_console.print(f"[yellow]warning:[/yellow] {w}", highlight=False, soft_wrap=True)
+        parts = [f"{name} ({st['epochs']} epochs, {st['rows']} rows)" if "epochs" in st else
+                 f"{name} ({sum(st['records'].values())} ephemerides)" for name, st in r["files"].items()]
+        console.print(f"wrote {output}: RINEX 3.04 " + ", ".join(parts), highlight=False, soft_wrap=True)
+        return
     s = export_solution(source, fmt, solution, output)
     console.print(f"wrote {s['out']}: {s['format']}, {s['solution']} solution, {s['rows_written']} of {s['rows']} "
                   f"epochs over {s['span_s']:.1f} s ({s['bytes'] / 1e6:.1f} MB)", highlight=False)

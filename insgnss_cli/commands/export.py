@@ -1,4 +1,5 @@
-"""``insgnss export``: a run's solution as KML, GeoJSON, RTKLIB ``.pos`` or CSV (docs/export-formats.md).
+"""``insgnss export``: a run's solution as KML, GeoJSON, RTKLIB ``.pos`` or CSV (docs/export-formats.md);
+a trial's observations as RINEX: :mod:`insgnss_cli.commands.export_rinex`.
 
 The source is a run folder (its ``solution.h5``) or a ``solution.h5`` itself. Which solution:
 
@@ -27,7 +28,7 @@ from insgnss_cli.decode.text import LEAP_SECONDS
 from insgnss_cli.errors import InputError
 from insgnss_cli.store import _open, _read_attrs, atomic_path
 
-FORMATS = ("kml", "geojson", "pos", "csv")
+FORMATS = ("kml", "geojson", "pos", "csv")  # of a solution; a trial exports as "rinex" (export_rinex.py)
 SOLUTIONS = ("forward", "smoothed")
 SUFFIXES = {".kml": "kml", ".geojson": "geojson", ".json": "geojson", ".pos": "pos", ".csv": "csv"}
 MAX_MAP_POINTS = 20_000  # KML / GeoJSON epochs at most (plus outage boundaries and the last epoch)
@@ -134,6 +135,21 @@ class Track:
         if isinstance(f, dict) and {"kind", "coupling", "states"} <= set(f):
             return f"{str(f['kind']).upper()} {str(f['coupling']).upper()} {f['states']} states ({self.name})"
         return f"insgnss solution ({self.name})"
+
+
+def source_kind(src: Path) -> str:
+    """What an export source is: ``trial`` (an insgnss trial .h5), ``solution`` (a solution .h5 or a
+    run folder) or ``other`` (missing, not HDF5, another kind: the reader then says what is wrong)."""
+    p = Path(src)
+    if p.is_dir():
+        return "solution"
+    try:
+        with h5py.File(p, "r") as f:
+            kind = f.attrs.get("kind")
+    except OSError:
+        return "other"
+    kind = kind.decode(errors="replace") if isinstance(kind, bytes) else kind
+    return kind if kind in ("trial", "solution") else "other"
 
 
 def solution_file(src: Path) -> Path:

@@ -335,7 +335,7 @@ def satellites_per_epoch(obs: dict[str, np.ndarray], n_epochs: int, system: int 
 def write_rinex(obs_path: Path, nav_path: Path, sim: Simulation, sc: Scenario) -> tuple[dict, dict]:
     """``receiver.obs`` (RINEX 3.04 observations of every system) and ``receiver.nav`` (mixed navigation:
     the Keplerian table, the GLONASS table and the Klobuchar parameters)."""
-    from insgnss_cli.simulate.rinex_writer import write_rinex_nav, write_rinex_obs
+    from insgnss_cli.encode.rinex import write_rinex_nav, write_rinex_obs
 
     tr = sim.truth
     r0 = tr.r_e[0] + tr.C_b_e[0] @ np.asarray(sc.gnss.lever_arm_m)

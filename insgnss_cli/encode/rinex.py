@@ -1,11 +1,13 @@
-"""RINEX 3.04 mixed observation and navigation writers (for simulated drives).
+"""RINEX 3.04 mixed observation and navigation writers (``insgnss simulate``'s receiver files,
+``insgnss export --format rinex``).
 
 The inverse of :mod:`insgnss_cli.decode.rinex` at RINEX resolution: psr, phase, Doppler and C/N0
 in F14.3 (1 mm, 1e-3 cycle, 1e-3 Hz, 1e-3 dB-Hz), navigation data in D19.12 (13 significant
 digits). Conventions (the reader's, see its docstring):
 
-* every signal of a system gets its four observables ``C L D S`` + band + attribute in
-  ``SYS / # / OBS TYPES`` (order of first appearance), empty fields blank;
+* every signal of a system gets its observables ``C L D S`` + band + attribute in
+  ``SYS / # / OBS TYPES`` (order of first appearance; L, D and S only when some row of the signal
+  has that value), empty fields blank;
 * RINEX phase = − ``adr``; phase LLI bit 0 when ``phase_lock`` is False, bit 1 when
   ``parity_known`` is False; ``psr`` NaN (no code) leaves the C field blank;
 * epochs are written in GPS time; PRNs back to RINEX numbers (SBAS − 100, QZSS − 192);
@@ -14,6 +16,7 @@ digits). Conventions (the reader's, see its docstring):
   week − 1356); GLONASS epochs UTC (the ``LEAP SECONDS`` record says the offset used), km.
 
 Values a field cannot hold (F14.3 beyond ±1e10) are left blank and counted in the returned dict.
+Header COMMENT text longer than a record's 60 columns is wrapped over several COMMENT lines.
 Files are written to a temporary name and renamed, so no partial file is left under the final name.
 """
 
@@ -22,6 +25,7 @@ from __future__ import annotations
 import datetime as dt
 import math
 import os
+import textwrap
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -44,6 +48,11 @@ def _col(m: Mapping, name: str, default=None) -> np.ndarray | None:
 
 def _label(body: str, label: str) -> str:
     return f"{body[:60]:<60}{label:<20}"
+
+
+def _comments(texts: list[str]) -> list[str]:
+    """COMMENT records of ``texts``, each wrapped at word boundaries into the 60 columns a record holds."""
+    return [_label(part, "COMMENT") for c in texts for part in (textwrap.wrap(str(c), 60) or [""])]
 
 
 def _calendar(t: float) -> dt.datetime:
@@ -137,6 +146,7 @@ def write_rinex_obs(path: Path, obs: Mapping, epochs: Mapping, header: dict | No
     # observation types per system: C/L/D/S of each signal in order of first appearance
     sig_slot = np.zeros(n, dtype=np.int64)
     types: dict[str, list[str]] = {}
+    columns: dict[str, np.ndarray] = {}  # per system: (signals, 4) record field of each observable
     for c in _SYS_ORDER:
         sel = np.flatnonzero(known & (sys_letter == c))
         if not len(sel):
@@ -146,7 +156,14 @@ def write_rinex_obs(path: Path, obs: Mapping, epochs: Mapping, header: dict | No
         names = [u.decode() for u in order]
         for q in range(len(names)):
             sig_slot[sel[signal[sel] == order[q]]] = q
-        types[c] = [o + name[1:3] for name in names for o in "CLDS"]
+        # C always (it names the signal); L, D, S only when some row of the signal has that value
+        present = np.ones((len(names), 4), dtype=bool)
+        for q in range(len(names)):
+            rows_q = sel[sig_slot[sel] == q]
+            present[q, 1:] = [np.isfinite(v[rows_q]).any() for v in (adr, dop, cn0)]
+        column = np.where(present.ravel(), np.cumsum(present.ravel()) - 1, -1).reshape(-1, 4)
+        columns[c] = column
+        types[c] = [o + name[1:3] for q, name in enumerate(names) for j, o in enumerate("CLDS") if present[q, j]]
     # one record line per (epoch, system, satellite)
     rank = np.array([_SYS_ORDER.index(c) if c in _SYS_ORDER else 7 for c in letters])[np.clip(system, 0, 7)]
     key = (epoch.astype(np.int64) << 12 | rank << 8 | np.clip(sat, 0, 255))[known]
@@ -167,12 +184,12 @@ def write_rinex_obs(path: Path, obs: Mapping, epochs: Mapping, header: dict | No
         nt = len(types[c])
         vals = np.full((len(lines_c), nt), np.nan)
         llis = np.zeros((len(lines_c), nt), dtype=np.int64)
-        base = sig_slot[sel] * 4
-        vals[li, base] = psr[sel]
-        vals[li, base + 1] = -adr[sel]
-        vals[li, base + 2] = dop[sel]
-        vals[li, base + 3] = cn0[sel]
-        llis[li, base + 1] = lli[sel]
+        col = columns[c][sig_slot[sel]]  # (rows, 4): field of C, L, D, S in the record, -1 when not declared
+        for j, v in enumerate((psr[sel], -adr[sel], dop[sel], cn0[sel])):
+            has = col[:, j] >= 0
+            vals[li[has], col[has, j]] = v[has]
+        has = col[:, 1] >= 0
+        llis[li[has], col[has, 1]] = lli[sel][has]
         width = 3 + 16 * nt
         mat = np.full((len(lines_c), width + 1), 32, dtype=np.uint8)
         ids = np.char.add(c, np.char.zfill(((line_key[lines_c]) & 255).astype("U2"), 2)).astype("S3")
@@ -218,8 +235,7 @@ def _obs_header(h: dict, types: dict[str, list[str]], slots: dict[int, int], ep_
     now = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%d %H%M%S UTC")
     lines.append(_label(f"{h.get('program', 'insgnss simulate'):<20.20}{h.get('run_by', ''):<20.20}{now:<20}",
                         "PGM / RUN BY / DATE"))  # fmt: skip
-    for c in h.get("comments", []):
-        lines.append(_label(str(c)[:60], "COMMENT"))
+    lines += _comments(h.get("comments", []))
     lines.append(_label(h.get("marker_name", "SIM"), "MARKER NAME"))
     if h.get("marker_number"):
         lines.append(_label(h["marker_number"], "MARKER NUMBER"))
@@ -276,10 +292,12 @@ def _d19(v: float) -> str:
 
 
 def _record(head: str, vals: list[float]) -> list[str]:
+    """A navigation record: every field written, an unknown one blank (not cut off the line's end:
+    readers that count a record's fields by its length, e.g. georinex, need them all)."""
     out = [head + "".join(_d19(v) for v in vals[:3])]
     for k in range(3, len(vals), 4):
         out.append("    " + "".join(_d19(v) for v in vals[k : k + 4]))
-    return [x.rstrip() for x in out]
+    return out
 
 
 def _epoch_str(t: float) -> str:
@@ -287,12 +305,14 @@ def _epoch_str(t: float) -> str:
     return f"{d.year:4d} {d.month:02d} {d.day:02d} {d.hour:02d} {d.minute:02d} {d.second:02d}"
 
 
-def write_rinex_nav(path: Path, eph: Mapping | None, glonass_eph: Mapping | None = None, iono=None) -> dict:
+def write_rinex_nav(path: Path, eph: Mapping | None, glonass_eph: Mapping | None = None, iono=None,
+                    program: str = "insgnss simulate", comments: list[str] | None = None) -> dict:
     """Write ``gnss/ephemeris`` (+ ``gnss/glonass_ephemeris``, + Klobuchar ``iono``: a mapping
     with ``alpha``/``beta`` or a group with those attrs) as a RINEX 3.04 mixed navigation file."""
     lines = [_label(f"{3.04:9.2f}{'':11}{'N: GNSS NAV DATA':<20}{'M: MIXED':<20}", "RINEX VERSION / TYPE")]
     now = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%d %H%M%S UTC")
-    lines.append(_label(f"{'insgnss simulate':<20}{'':<20}{now:<20}", "PGM / RUN BY / DATE"))
+    lines.append(_label(f"{program:<20.20}{'':<20}{now:<20}", "PGM / RUN BY / DATE"))
+    lines += _comments(comments or [])
     if iono is not None:
         src = getattr(iono, "attrs", iono)
         for name, key in (("GPSA", "alpha"), ("GPSB", "beta")):
