@@ -146,24 +146,26 @@ def _header_position(epochs: Group) -> np.ndarray | None:
     return r if r.shape == (3,) and np.all(np.isfinite(r)) and np.linalg.norm(r) > 0 else None
 
 
-def base_position(obs: Group, epochs: Group, stream_position: Group | None, given: tuple[np.ndarray, dict] | None,
+def base_position(obs: Group, epochs: Group, station: dict | None, given: tuple[np.ndarray, dict] | None,
                   groups: dict[str, Group]) -> tuple[Group, list[str]]:
-    """``/base/position`` from the first source that has one (module docstring), and its warnings."""
+    """``/base/position`` from the first source that has one (module docstring), and its warnings.
+    ``station``: the RTCM 1005/1006 of the base stream (decode.rtcm's report entry)."""
     warnings: list[str] = []
     if given is not None:
         r_e, attrs = given
         return make_group("base/position", attrs, r_e=r_e[None, :], sigma_m=[0.0]), warnings
-    if stream_position is not None and len(stream_position):
-        r_e = np.asarray(stream_position["r_e"][0], dtype=float)
+    if station is not None:
+        r_e = np.asarray(station["r_e"], dtype=float)
         problem = physical_problem(r_e)
         if problem is None:
-            msg = stream_position.attrs.get("message", "1005")
-            warnings.append(f"base position from RTCM {msg} in the base stream: the station's own antenna reference "
-                            f"point, as its operator entered it (a survey good to mm, or an autonomous average metres "
-                            f"off; σ taken as {RTCM_SIGMA_M:g} m); give --base-position when it is known")
-            attrs = {**stream_position.attrs, "source": "rtcm-1005"}
+            warnings.append(f"base position from RTCM {station['message']} in the base stream: the station's own "
+                            f"antenna reference point as its operator entered it (a survey good to mm, or an "
+                            f"autonomous average metres off; σ taken as {RTCM_SIGMA_M:g} m); give --base-position "
+                            f"when it is known")
+            attrs = {"source": "rtcm-1005", "message": int(station["message"]),
+                     "station_id": int(station["station_id"]), "antenna_height_m": float(station["antenna_height_m"])}
             return make_group("base/position", attrs, r_e=r_e[None, :], sigma_m=[RTCM_SIGMA_M]), warnings
-        warnings.append(f"base stream's RTCM station position ignored: {problem}")
+        warnings.append(f"base stream's RTCM {station['message']} station position ignored: {problem}")
     hdr = _header_position(epochs)
     if hdr is not None:
         problem = physical_problem(hdr)
@@ -206,7 +208,7 @@ def decode_base(files: list[Path], given: tuple[np.ndarray, dict] | None, rover:
     report["common_epochs"] = n_common
     out = {"base/obs": Group("base/obs", obs.columns, obs.attrs),
            "base/epochs": Group("base/epochs", epochs.columns, epochs.attrs)}
-    stream_position = parts.pop("base/position", None)
+    stations = [rep["station"] for rep in report.get("rtcm", {}).values() if "station" in rep]
     kept = {k: parts.pop(k) for k in ("gnss/ephemeris", "gnss/glonass_ephemeris", "gnss/iono") if k in parts}
     dropped = [f"/{k} ({len(g)} rows)" for k, g in sorted(parts.items()) if len(g)]
     if dropped:
@@ -218,7 +220,7 @@ def decode_base(files: list[Path], given: tuple[np.ndarray, dict] | None, rover:
             from insgnss_cli.convert import merge_ephemerides
 
             merged[k] = merge_ephemerides(rover[k], kept[k])
-    pos, pos_warnings = base_position(obs, epochs, stream_position, given, merged)
+    pos, pos_warnings = base_position(obs, epochs, stations[-1] if stations else None, given, merged)
     out["base/position"] = pos
     report["position"] = {"source": pos.attrs["source"], "r_e": [float(v) for v in pos["r_e"][0]],
                           "sigma_m": float(pos["sigma_m"][0])}

@@ -53,7 +53,7 @@ EPHEMERIS_GROUPS = ("gnss/ephemeris", "gnss/glonass_ephemeris")
 
 
 def sniff(path: Path) -> str:
-    """What a receiver log is, by content: ``ubx``, ``rinex`` or ``novatel`` (anything else is
+    """What a receiver log is, by content: ``ubx``, ``rinex``, ``rtcm`` or ``novatel`` (anything else is
     left to the NovAtel decoder, which names what it is not)."""
     if not path.is_file():
         return "novatel"  # the NovAtel decoder says what is wrong with the path
@@ -63,13 +63,15 @@ def sniff(path: Path) -> str:
 
     if sniff_ubx(head):
         return "ubx"
-    from insgnss_cli.decode.sniff import sniff_rinex
+    from insgnss_cli.decode.sniff import sniff_rinex, sniff_rtcm
 
     try:
         if sniff_rinex(head) is not None:
             return "rinex"
     except InputError:
         return "rinex"  # a damaged RINEX file: its reader says what is wrong
+    if sniff_rtcm(head):
+        return "rtcm"
     return "novatel"
 
 
@@ -146,6 +148,10 @@ def decode_sources(src: Sources, progress=None) -> ConvertResult:
             from insgnss_cli.decode.ubx import read_ubx
 
             parts, rep = read_ubx(p, src.gps_week)
+        elif kind == "rtcm":
+            from insgnss_cli.decode.rtcm import read_rtcm
+
+            parts, rep = read_rtcm(p, _gps_week(src, groups))
         else:
             from insgnss_cli.decode.rinex import read_rinex
 
@@ -220,10 +226,11 @@ def _warnings(report: dict) -> list[str]:
         parts.append("skipped " + ", ".join(f"{v} {k}{why(k)}" for k, v in sorted(skipped.items())))
     parts += nov.get("anomalies", [])
     parts += report.get("replaced", [])
-    for kind in ("ubx", "rinex"):
+    for kind in ("ubx", "rinex", "rtcm"):
         for name, rep in report.get(kind, {}).items():
             parts += [f"{name}: {w}" for w in rep.get("warnings", []) + rep.get("anomalies", [])]
-            counts = {k: rep[k] for k in ("bad_checksum", "truncated", "skipped_records") if rep.get(k)}
+            counts = {k: rep[k] for k in ("bad_checksum", "truncated", "bytes_skipped", "skipped_records")
+                      if rep.get(k)}
             counts.update({why: v["count"] if isinstance(v, dict) else v
                            for why, v in {**rep.get("skipped", {}), **rep.get("doubted", {})}.items()})
             failed = {s: v["failed"] for s, v in rep.get("navigation", {}).get("pages", {}).items() if v["failed"]}

@@ -198,3 +198,23 @@ def test_base_position_without_base(capsys, tmp_path):
                        "-o", tmp_path / "t.h5")
     assert code == 2
     assert "need --base" in err
+
+
+def test_info_shows_the_base(capsys, pair):
+    import json
+
+    from insgnss_cli.nav.earth import geodetic_to_ecef
+
+    code, out, err = run(capsys, "info", pair.path, "--json")
+    assert code == 0, err
+    base = json.loads(out)["base"]
+    assert base["n"] == 120 and base["rows"] == len(pair["base/obs"]) and base["systems"] == ["GPS"]
+    assert base["signals"] == ["C1C", "C2W"] and base["common_epochs_with_rover"] == 120
+    assert base["duration_s"] == pytest.approx(3569.996, abs=1e-6)  # 00:00:00.000 … 00:59:29.996 in the file
+    p = base["position"]
+    assert p["source"] == "given" and p["sigma_m"] == 0.0 and p["r_e"] == list(BASE_XYZ)
+    r = geodetic_to_ecef(math.radians(p["lat_deg"]), math.radians(p["lon_deg"]), p["h_m"])
+    assert np.linalg.norm(np.asarray(r) - BASE_XYZ) < 1e-3
+    code, out, err = run(capsys, "info", pair.path)
+    assert code == 0 and "base position: ECEF (-3978241.958, 3382840.234, 3649900.853) m" in out
+    assert "source given" in out and "base: 120 epochs" in out

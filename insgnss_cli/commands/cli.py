@@ -462,6 +462,19 @@ def _print_summary(s: dict) -> None:
     if spp.get("satellites_used_median"):
         console.print("SPP satellites used (median over fixes): "
                       + ", ".join(f"{k} {v:g}" for k, v in spp["satellites_used_median"].items()), highlight=False)
+    base = s.get("base")
+    if base:
+        if base.get("n"):
+            console.print(f"base: {base['n']} epochs from week/sow {base['start_week']}/{base['start_sow']:.3f} over "
+                          f"{base['duration_s']:.1f} s ({base.get('common_epochs_with_rover', 0)} in common with the "
+                          f"rover); systems {', '.join(base['systems'])}; signals {', '.join(base['signals'])}; median "
+                          f"{base['satellites_per_epoch_median']:g} satellites per epoch", highlight=False)
+        p = base.get("position")
+        if p:
+            x, y, z = p["r_e"]
+            console.print(f"base position: ECEF ({x:.3f}, {y:.3f}, {z:.3f}) m = {p['lat_deg']:.8f}°, "
+                          f"{p['lon_deg']:.8f}°, {p['h_m']:.3f} m; σ {p['sigma_m']:g} m; source {p['source']}",
+                          highlight=False)
     if s.get("reference_coverage"):
         console.print(f"reference covers {100 * s['reference_coverage']['fraction_of_imu_span']:.1f}% of the IMU span")
     nov = s["decode_report"].get("novatel")

@@ -55,7 +55,7 @@ def trial_summary(trial: Trial) -> dict:
         "inputs": trial.inputs,
         "groups": {},
     }
-    for name in ("imu", "imu_corrected", "gnss/pos", "gnss/vel", "gnss/epochs", "reference"):
+    for name in ("imu", "imu_corrected", "gnss/pos", "gnss/vel", "gnss/epochs", "base/epochs", "reference"):
         if name in g:
             t = g[name]["t"]
             out["groups"][name] = {**_span(t), **_intervals(t), "source": g[name].attrs.get("source")}
@@ -101,8 +101,35 @@ def trial_summary(trial: Trial) -> dict:
         out["groups"]["gnss/ephemeris"] = {"n": len(eph), "prns": sorted(int(p) for p in np.unique(eph["prn"]))}
     if "gnss/iono" in g:
         out["groups"]["gnss/iono"] = {k: g["gnss/iono"].attrs.get(k) for k in ("alpha", "beta")}
+    if "base/obs" in g or "base/position" in g:
+        out["base"] = _base_summary(g)
     out["reference_coverage"] = _reference_coverage(g)
     out["decode_report"] = trial.decode_report
+    return out
+
+
+def _base_summary(g: dict) -> dict:
+    """The base station of an RTK/PPK trial: its epochs and signals, and its position with the source."""
+    from insgnss_cli.basestation import common_epochs
+    from insgnss_cli.nav.earth import ecef_to_geodetic
+
+    out: dict = {}
+    if "base/obs" in g and "base/epochs" in g:
+        obs, t = g["base/obs"], np.asarray(g["base/epochs"]["t"])
+        spe = _satellites_per_epoch(obs["epoch"], obs["system"], obs["prn"])
+        out.update({**_span(t), "rows": len(obs),
+                    "systems": sorted({SYSTEM_NAMES.get(int(s), str(s)) for s in np.unique(obs["system"])}),
+                    "signals": sorted({s.decode() for s in np.unique(obs["signal"])}),
+                    "satellites_per_epoch_median": float(np.median(spe)) if len(spe) else 0.0})
+        if "gnss/epochs" in g and len(t):
+            out["common_epochs_with_rover"] = common_epochs(np.asarray(g["gnss/epochs"]["t"]), t)
+    if "base/position" in g and len(g["base/position"]):
+        pos = g["base/position"]
+        r_e = np.asarray(pos["r_e"][0], dtype=float)
+        lat, lon, h = ecef_to_geodetic(r_e)
+        out["position"] = {"r_e": [float(v) for v in r_e], "lat_deg": float(np.degrees(lat)),
+                           "lon_deg": float(np.degrees(lon)), "h_m": float(h), "sigma_m": float(pos["sigma_m"][0]),
+                           **{k: v for k, v in pos.attrs.items() if k != "_units"}}
     return out
 
 

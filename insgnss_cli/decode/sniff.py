@@ -1,7 +1,8 @@
 """What a receiver log is, by its first bytes — without importing the readers (start-up time).
 
 ``sniff_rinex``: RINEX observation or navigation, also through gzip, unix compress (.Z) and
-Hatanaka compact RINEX. u-blox UBX is recognised by ``decode.ubx.sniff_ubx`` (numpy only).
+Hatanaka compact RINEX; ``sniff_rtcm``: RTCM 3 frames. u-blox UBX is recognised by
+``decode.ubx.sniff_ubx`` (numpy only).
 """
 
 from __future__ import annotations
@@ -52,3 +53,23 @@ def sniff_rinex(head: bytes) -> str | None:
     except (ValueError, IndexError):
         return None
     return None
+
+
+def sniff_rtcm(head: bytes) -> bool:
+    """An RTCM 3 stream: a frame (0xD3, six zero bits, 10-bit length, CRC-24Q) within the first 1 kB
+    whose next frame also checks, or that ends the head (pyrtcm's CRC, imported only for a candidate)."""
+    i = head.find(b"\xd3")
+    while 0 <= i < 1024:
+        n = ((head[i + 1] & 0x03) << 8 | head[i + 2]) + 6 if i + 3 <= len(head) else 0
+        if n and not head[i + 1] & 0xFC and i + n <= len(head):
+            from pyrtcm.rtcmhelpers import calc_crc24q
+
+            if calc_crc24q(head[i : i + n]) == 0:
+                j = i + n
+                if j == len(head):
+                    return True
+                m = ((head[j + 1] & 0x03) << 8 | head[j + 2]) + 6 if j + 3 <= len(head) else 0
+                if head[j : j + 1] == b"\xd3" and (j + m > len(head) or calc_crc24q(head[j : j + m]) == 0):
+                    return True
+        i = head.find(b"\xd3", i + 1)
+    return False
