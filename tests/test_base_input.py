@@ -28,7 +28,7 @@ BASE_ARG = ",".join(f"{v}" for v in BASE_XYZ)
 
 
 def rinex2_text_values(path: Path) -> dict[tuple[float, int, str], float]:
-    """{(seconds of day, PRN, type): value} of a single-system GPS RINEX 2 file with ≤ 5 types."""
+    """{(seconds of day, PRN, type): value} of a single-system GPS RINEX 2 file (5 values a line)."""
     lines = path.read_text().splitlines()
     end = next(i for i, ln in enumerate(lines) if "END OF HEADER" in ln)
     types = next(ln for ln in lines[:end] if "# / TYPES OF OBSERV" in ln)[6:60].split()
@@ -48,10 +48,11 @@ def rinex2_text_values(path: Path) -> dict[tuple[float, int, str], float]:
             i += 1
         for k in range(n):
             prn = int(sats[3 * k + 1 : 3 * k + 3])
-            rec = lines[i].ljust(80)
-            i += 1
+            n_lines = (len(types) + 4) // 5
+            rec = "".join(ln.ljust(80) for ln in lines[i : i + n_lines])
+            i += n_lines
             for j, name in enumerate(types):
-                field = rec[16 * j : 16 * j + 14]
+                field = rec[80 * (j // 5) + 16 * (j % 5) :][:14]
                 if field.strip():
                     out[(sod, prn, name)] = float(field)
     return out
@@ -66,27 +67,58 @@ def pair(tmp_path_factory) -> Trial:
     return Trial(out)
 
 
-def test_base_observations_are_the_file_values(pair):
-    """/base/obs holds every L1/C1/L2/P2 value of 30400920.05o, on its own 120 epochs."""
-    golden = rinex2_text_values(shared_file(BASE + "o"))
-    ep = pair["base/epochs"]
-    assert len(ep) == 120
-    obs = pair["base/obs"]
+def assert_base_is_the_file(trial: Trial, path: Path, n_epochs: int) -> None:
+    """/base/obs holds every code and phase value of the RINEX 2 file ``path``, on its ``n_epochs`` epochs."""
+    golden = {k: v for k, v in rinex2_text_values(path).items() if k[2][0] in "CPL"}
+    assert len(trial["base/epochs"]) == n_epochs
+    obs = trial["base/obs"]
     sod = np.asarray(obs["t"]) % 86400.0
-    sig = np.asarray(obs["signal"])
     # RINEX 2 GPS: C1 with L1 → C1C, P2 with L2 → C2W; adr = −(RINEX phase)
     pairs = {b"C1C": ("C1", "L1"), b"C2W": ("P2", "L2")}
     got = {}
-    for s, p, code, psr, adr in zip(sod.round(4), obs["prn"], sig, obs["psr"], obs["adr"], strict=True):
+    for s, p, code, psr, adr in zip(sod.round(4), obs["prn"], obs["signal"], obs["psr"], obs["adr"], strict=True):
         c, ph = pairs[bytes(code)]
         if math.isfinite(psr):
             got[(float(s), int(p), c)] = float(psr)
         if math.isfinite(adr):
             got[(float(s), int(p), ph)] = -float(adr)
-    assert len(golden) > 4000
+    assert len(golden) > 2000
     assert got.keys() == golden.keys()
     worst = max(abs(got[k] - v) for k, v in golden.items())
     assert worst < 5e-4  # F14.3 resolution: 1 mm / 1e-3 cycle
+
+
+def test_base_observations_are_the_file_values(pair):
+    """GEONET 3040: every L1/C1/L2/P2 value of 30400920.05o, 120 epochs."""
+    assert_base_is_the_file(pair, shared_file(BASE + "o"), 120)
+
+
+def test_yamatogawa_master_as_base(capsys, tmp_path):
+    """goGPS yamatogawa: u-blox rover (203 epochs, 1 Hz) and its master (193 epochs, C1 P2 L1 L2 S1 S2)."""
+    d = "rinex-samples/gogps-yamatogawa/yamatogawa_"
+    code, _, err = run(capsys, "convert", shared_file(d + "rover.obs"), shared_file(d + "rover.nav"),
+                       "--base", shared_file(d + "master.obs"), "-o", tmp_path / "y.h5")
+    assert code == 0, err
+    t = Trial(tmp_path / "y.h5")
+    assert_base_is_the_file(t, shared_file(d + "master.obs"), 193)
+    assert len(t["gnss/epochs"]) == 203 and t.decode_report["base"]["common_epochs"] == 193
+    pos = t["base/position"]  # README: header position (−3749943.5172, 3683398.2394, 3600629.5295) m
+    assert pos.attrs["source"] == "rinex-header"
+    np.testing.assert_array_equal(pos["r_e"][0], (-3749943.5172, 3683398.2394, 3600629.5295))
+
+
+def test_ubx_base_and_its_dropped_groups(capsys, tmp_path):
+    """A UBX base (here the walk's own log): its RXM-RAWX rows are /base/obs, its NAV-PVT is said to be dropped."""
+    ubx = shared_file("rtklibexplorer-gnss-imu/walk_0827/gnss_1730.ubx")
+    code, _, err = run(capsys, "convert", ubx, "--base", ubx, "--base-position-llh", "35.0,139.0,50", "-o",
+                       tmp_path / "u.h5")
+    assert code == 0, err
+    warnings = check_stderr(err, code)
+    assert any("/gnss/pos (536 rows)" in w and "not kept" in w for w in warnings), warnings
+    t = Trial(tmp_path / "u.h5")
+    for k in ("t", "system", "prn", "signal", "psr", "adr", "doppler", "cn0", "locktime"):
+        np.testing.assert_array_equal(t["base/obs"][k], t["gnss/obs"][k], err_msg=k)
+    np.testing.assert_array_equal(t["base/epochs"]["t"], t["gnss/epochs"]["t"])
 
 
 def test_base_position_given_and_trial_layout(pair):
