@@ -37,6 +37,7 @@ RTCM_SIGMA_M = 1.0  # 1005/1006 say what the operator entered; nothing in the me
 HEADER_SIGMA_M = 5.0  # "approximate position" (RINEX 3.04 Table A2): receivers write their own SPP
 SPP_AVERAGE_FLOOR_M = 3.0  # bias of a broadcast-ephemeris SPP (orbit/clock, iono/tropo model errors)
 COMMON_EPOCH_TOL_S = 0.5  # a rover epoch has a base epoch when their tags are this close
+SPP_AVERAGE_MAX_EPOCHS = 1000  # epochs (spread over the span) an averaged SPP uses: a day at 1 Hz in seconds
 
 BASE_GROUPS = ("base/obs", "base/epochs", "base/position")
 
@@ -120,7 +121,8 @@ def _spp_average(obs: Group, epochs: Group, groups: dict[str, Group]) -> tuple[n
     iono = groups.get("gnss/iono")
     alpha = np.asarray(iono.attrs["alpha"]) if iono is not None and "alpha" in iono.attrs else None
     beta = np.asarray(iono.attrs["beta"]) if iono is not None and "beta" in iono.attrs else None
-    res = spp_batch(obs.columns, epochs.columns, eph.columns if eph is not None else None, alpha, beta, None,
+    obs_cols, ep_cols = _every_kth_epoch(obs.columns, epochs.columns, SPP_AVERAGE_MAX_EPOCHS)
+    res = spp_batch(obs_cols, ep_cols, eph.columns if eph is not None else None, alpha, beta, None,
                     glo.columns if glo is not None else None)
     fix = has_fix(res.columns["status"]) & np.all(np.isfinite(res.r_e), axis=1)
     n = int(fix.sum())
@@ -134,8 +136,23 @@ def _spp_average(obs: Group, epochs: Group, groups: dict[str, Group]) -> tuple[n
     scatter_enu = d_l.std(axis=0) if n > 1 else np.zeros(3)
     scatter_m = float(np.sqrt(np.mean(scatter_enu**2)))
     sigma = math.sqrt(SPP_AVERAGE_FLOOR_M**2 + scatter_m**2 / n)
-    info = {"epochs_averaged": n, "epochs": int(len(epochs)), "scatter_enu_m": [float(v) for v in scatter_enu]}
+    info = {"epochs_averaged": n, "epochs": int(len(epochs)), "epochs_tried": int(len(ep_cols["t"])),
+            "scatter_enu_m": [float(v) for v in scatter_enu]}
     return mean, sigma, info
+
+
+def _every_kth_epoch(obs: dict, epochs: dict, max_epochs: int) -> tuple[dict, dict]:
+    """At most ``max_epochs`` epochs spread evenly over the span (all when fewer), their rows renumbered."""
+    n = len(epochs["t"])
+    if n <= max_epochs:
+        return obs, epochs
+    keep = np.unique(np.linspace(0, n - 1, max_epochs).round().astype(np.int64))
+    off, cnt = np.asarray(epochs["offset"])[keep], np.asarray(epochs["count"])[keep]
+    new_off = np.concatenate(([0], np.cumsum(cnt)[:-1]))
+    rows = np.repeat(off - new_off, cnt) + np.arange(int(cnt.sum()))
+    cols = {k: np.asarray(v)[rows] for k, v in obs.items()}
+    cols["epoch"] = np.repeat(np.arange(len(keep)), cnt)
+    return cols, {"t": np.asarray(epochs["t"])[keep], "offset": new_off, "count": cnt}
 
 
 def _header_position(epochs: Group) -> np.ndarray | None:
@@ -178,9 +195,11 @@ def base_position(obs: Group, epochs: Group, station: dict | None, given: tuple[
         warnings.append(f"base RINEX header's APPROX POSITION XYZ ignored: {problem}")
     mean, sigma, info = _spp_average(obs, epochs, groups)
     sc = info["scatter_enu_m"]
+    tried = "" if info["epochs_tried"] == info["epochs"] else f" spread over the {info['epochs']}"
     warnings.append(f"base position from the average of its own single-point fixes ({info['epochs_averaged']} of "
-                    f"{info['epochs']} epochs, scatter E/N/U {sc[0]:.1f}/{sc[1]:.1f}/{sc[2]:.1f} m): typically a "
-                    f"few metres off (σ taken as {sigma:.1f} m); give --base-position for carrier-phase work")
+                    f"{info['epochs_tried']} epochs{tried}, scatter E/N/U {sc[0]:.1f}/{sc[1]:.1f}/{sc[2]:.1f} m): "
+                    f"typically a few metres off (σ taken as {sigma:.1f} m); give --base-position for carrier-phase "
+                    f"work")
     return make_group("base/position", {"source": "spp-average", **info}, r_e=mean[None, :], sigma_m=[sigma]), warnings
 
 

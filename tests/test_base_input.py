@@ -171,8 +171,13 @@ def test_base_position_llh_given(capsys, tmp_path):
     assert np.linalg.norm(pos["r_e"][0] - BASE_XYZ) < 1e-3  # 1e-10° ≈ 1e-5 m, 1e-4 m in height
 
 
-def test_base_position_from_spp_average(capsys, tmp_path):
-    """No header position (zeros, as many writers leave it): the base's own SPP averaged, within its σ·3."""
+@pytest.mark.parametrize("max_epochs", [1000, 40])
+def test_base_position_from_spp_average(capsys, tmp_path, monkeypatch, max_epochs):
+    """No header position (zeros, as many writers leave it): the base's own SPP averaged, within its σ·3
+    (all 120 epochs, or 40 spread over them as a long base file would be)."""
+    from insgnss_cli import basestation
+
+    monkeypatch.setattr(basestation, "SPP_AVERAGE_MAX_EPOCHS", max_epochs)
     text = shared_file(BASE + "o").read_text().splitlines(keepends=True)
     zero = f"{0.0:14.4f}" * 3
     text = [f"{zero:<60}APPROX POSITION XYZ\n" if "APPROX POSITION XYZ" in ln else ln for ln in text]
@@ -182,10 +187,11 @@ def test_base_position_from_spp_average(capsys, tmp_path):
                        "-o", tmp_path / "t.h5")
     assert code == 0, err
     warnings = check_stderr(err, code)
-    assert any("single-point fixes" in w and "120 epochs" in w for w in warnings), warnings
+    n = min(max_epochs, 120)
+    assert any("single-point fixes" in w and f"of {n} epochs" in w for w in warnings), warnings
     pos = Trial(tmp_path / "t.h5")["base/position"]
-    assert pos.attrs["source"] == "spp-average"
-    assert pos.attrs["epochs_averaged"] > 100
+    assert pos.attrs["source"] == "spp-average" and pos.attrs["epochs_tried"] == n
+    assert pos.attrs["epochs_averaged"] > 0.9 * n
     sigma = float(pos["sigma_m"][0])
     assert sigma >= 3.0
     err_m = float(np.linalg.norm(pos["r_e"][0] - BASE_XYZ))
