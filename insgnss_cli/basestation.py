@@ -12,9 +12,11 @@ ECEF position ``r_e`` and its 1σ ``sigma_m``, from the first of these sources t
    stream (what the operator entered: a survey or an autonomous average), σ :data:`RTCM_SIGMA_M`;
 3. ``rinex-header``: ``APPROX POSITION XYZ`` of the base's RINEX header (approximate by name:
    often metres off), σ :data:`HEADER_SIGMA_M`;
-4. ``spp-average``: the mean of the base's own single-point fixes; σ = √(floor² + scatter²/n)
-   with floor :data:`SPP_AVERAGE_FLOOR_M` (an SPP's bias from the broadcast orbits, clocks and
-   atmosphere models does not average out).
+4. ``spp-average``: the mean of the base's own single-point fixes; σ = √(floor² + scatter²) with
+   floor :data:`SPP_AVERAGE_FLOOR_M` (an SPP's bias from the broadcast orbits, clocks and
+   atmosphere models does not average out, and its errors are correlated over minutes, so the
+   scatter is not divided by √n). Fixes that scatter more than :data:`SPP_STATIC_SCATTER_M`
+   (horizontal, 1σ) are not a static station: an error asking for ``--base-position``.
 
 Sources 2–4 come with a ``warning:`` line saying how far off they can be.
 """
@@ -37,6 +39,7 @@ RTCM_SIGMA_M = 1.0  # 1005/1006 say what the operator entered; nothing in the me
 HEADER_SIGMA_M = 5.0  # "approximate position" (RINEX 3.04 Table A2): receivers write their own SPP
 SPP_AVERAGE_FLOOR_M = 3.0  # bias of a broadcast-ephemeris SPP (orbit/clock, iono/tropo model errors)
 COMMON_EPOCH_TOL_S = 0.5  # a rover epoch has a base epoch when their tags are this close
+SPP_STATIC_SCATTER_M = 30.0  # horizontal SPP scatter (1σ per axis) beyond which the base is not static
 SPP_AVERAGE_MAX_EPOCHS = 1000  # epochs (spread over the span) an averaged SPP uses: a day at 1 Hz in seconds
 
 BASE_GROUPS = ("base/obs", "base/epochs", "base/position")
@@ -134,8 +137,12 @@ def _spp_average(obs: Group, epochs: Group, groups: dict[str, Group]) -> tuple[n
     lat, lon, _ = ecef_to_geodetic(mean)
     d_l = (r - mean) @ np.asarray(C_e_l(float(lat), float(lon))).T  # ECEF offsets → ENU (eq. 2.18), one per row
     scatter_enu = d_l.std(axis=0) if n > 1 else np.zeros(3)
+    if max(scatter_enu[:2]) > SPP_STATIC_SCATTER_M:
+        raise InputError(f"no base position: the base's own single-point fixes scatter E/N/U {scatter_enu[0]:.0f}/"
+                         f"{scatter_enu[1]:.0f}/{scatter_enu[2]:.0f} m over {n} epochs (more than "
+                         f"{SPP_STATIC_SCATTER_M:g} m: not a static station, or bad data); give --base-position")
     scatter_m = float(np.sqrt(np.mean(scatter_enu**2)))
-    sigma = math.sqrt(SPP_AVERAGE_FLOOR_M**2 + scatter_m**2 / n)
+    sigma = math.sqrt(SPP_AVERAGE_FLOOR_M**2 + scatter_m**2)
     info = {"epochs_averaged": n, "epochs": int(len(epochs)), "epochs_tried": int(len(ep_cols["t"])),
             "scatter_enu_m": [float(v) for v in scatter_enu]}
     return mean, sigma, info

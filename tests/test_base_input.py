@@ -231,6 +231,20 @@ def test_base_without_observations(capsys, tmp_path):
     assert "no GNSS observations in the base files" in err and "30400920.05n" in err
 
 
+def test_moving_base_without_position_is_refused(capsys, tmp_path):
+    """The sample drive's receiver as a base: its SPP fixes move by hundreds of metres, no average is a position."""
+    log = Path(__file__).resolve().parents[1] / "sample_logs" / "receiver.gps"
+    code, _, err = run(capsys, "convert", log, "--base", log, "-o", tmp_path / "t.h5")
+    assert code == 2
+    check_stderr(err, code)
+    assert "not a static station" in err and "--base-position" in err
+    code, _, err = run(capsys, "convert", log, "--base", log, "--base-position-llh", "45,7,300", "-o",
+                       tmp_path / "t.h5")
+    assert code == 0, err  # a NovAtel RANGE base with a given position
+    t = Trial(tmp_path / "t.h5")
+    np.testing.assert_array_equal(t["base/obs"]["psr"], t["gnss/obs"]["psr"])
+
+
 def test_base_position_without_base(capsys, tmp_path):
     code, _, err = run(capsys, "convert", shared_file(ROVER + "o"), "--base-position", BASE_ARG,
                        "-o", tmp_path / "t.h5")
