@@ -141,7 +141,8 @@ def decode_sources(src: Sources, progress=None) -> ConvertResult:
             )
         groups[name] = group
 
-    for p, kind in kinds.items():
+    # RTCM last: its MSM time tags need the week the other inputs carry
+    for p, kind in sorted(kinds.items(), key=lambda item: item[1] == "rtcm"):
         if kind == "novatel":
             continue
         if kind == "ubx":

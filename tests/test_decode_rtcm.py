@@ -273,6 +273,10 @@ def test_rtcm_base_without_week_or_station(capsys, tmp_path):
     rtcm_from_rinex(tmp_path / "3040.rtcm3", with_station=False)
     code, _, err = run(capsys, "convert", tmp_path / "3040.rtcm3", "-o", tmp_path / "t.h5")
     assert code == 2 and "--gps-week" in err
+    code, _, err = run(capsys, "convert", tmp_path / "3040.rtcm3", "--gps-week", "1316", "-o", tmp_path / "r.h5")
+    assert code == 0, err  # an RTCM stream as the rover's observations
+    ep = Trial(tmp_path / "r.h5")["gnss/epochs"]
+    assert len(ep) == 120 and ep["t"][0] == 1316 * 604800.0 + 518400.0
     code, _, err = run(capsys, "convert", shared_file(ROVER + "o"), shared_file(ROVER + "n"),
                        "--base", tmp_path / "3040.rtcm3", "-o", tmp_path / "t.h5")
     assert code == 0, err  # no 1005 and no header: the averaged SPP, warned

@@ -43,7 +43,7 @@ def _root(
 def convert(
     novatel_logs: list[Path] = typer.Argument(
         None, help="Receiver logs, recognised by content: NovAtel OEM4/6/7 (binary or ASCII), RINEX 2/3 obs/nav "
-        "(plain, gzip, Hatanaka), u-blox UBX; several files make one trial."
+        "(plain, gzip, Hatanaka), u-blox UBX, RTCM 3; several files make one trial."
     ),
     output: Path = typer.Option(..., "-o", "--output", help="Trial file to write (HDF5)."),
     adis: Path | None = typer.Option(None, "--adis", help="ADIS16488 raw frame file (docs/adis16488-frames.md)."),
