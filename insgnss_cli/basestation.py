@@ -218,6 +218,8 @@ def decode_base(files: list[Path], given: tuple[np.ndarray, dict] | None, rover:
 
     ``rover`` are the rover's decoded groups: its ``/gnss/epochs`` must share an epoch with the base's.
     """
+    from insgnss_cli.convert import merge_ephemerides  # convert imports this module: here, not at the top
+
     names = ", ".join(Path(p).name for p in files)
     parts, report, warnings = decode(files)
     obs, epochs = parts.pop("gnss/obs", None), parts.pop("gnss/epochs", None)
@@ -243,8 +245,6 @@ def decode_base(files: list[Path], given: tuple[np.ndarray, dict] | None, rover:
     merged = {**rover, **{k: g for k, g in kept.items() if k not in rover}}
     for k in ("gnss/ephemeris", "gnss/glonass_ephemeris"):
         if k in kept and k in rover:
-            from insgnss_cli.convert import merge_ephemerides
-
             merged[k] = merge_ephemerides(rover[k], kept[k])
     pos, pos_warnings = base_position(obs, epochs, stations[-1] if stations else None, given, merged)
     out["base/position"] = pos

@@ -26,7 +26,7 @@ from insgnss_cli.store import Trial
 C = 299_792_458.0
 MS_M = C * 1e-3
 WEEK = 2250
-SIG_ID = {"GPS": {"1C": 2, "2W": 10, "5Q": 23}, "GLONASS": {"1C": 2, "2C": 8},
+SIG_ID = {"GPS": {"1C": 2, "2W": 10, "5Q": 23, "reserved": 1}, "GLONASS": {"1C": 2, "2C": 8},
           "GALILEO": {"1C": 2, "7Q": 15}, "BEIDOU": {"2I": 2, "6I": 8}}  # fmt: skip
 MSM_NUMBER = {("GPS", 4): 1074, ("GPS", 7): 1077, ("GLONASS", 4): 1084, ("GLONASS", 7): 1087,
               ("GALILEO", 4): 1094, ("GALILEO", 7): 1097, ("BEIDOU", 4): 1124, ("BEIDOU", 7): 1127}
@@ -193,6 +193,8 @@ def test_invalid_values_cycle_slips_and_damaged_frames(tmp_path):
             cells[1]["psr_invalid"] = True
         fr, _ = msm_frame("GPS", 7, [(round((100.0 + k) * 1000), 30)], cells)
         blob += fr
+    fr, _ = msm_frame("GPS", 4, [(103_000, 30)], [_cell(8, "reserved", 22_000_003.0, lam, lock=3)])
+    blob += fr  # only a signal ID 10403.3 leaves undefined: skipped with a warning, no epoch
     bad = bytearray(blob[: len(blob) // 3])
     bad[10] ^= 0xFF  # a damaged first frame: CRC fails, skipped and counted
     path = tmp_path / "b.rtcm"
@@ -204,6 +206,7 @@ def test_invalid_values_cycle_slips_and_damaged_frames(tmp_path):
     np.testing.assert_array_equal(obs["phase_lock"][g8], [True, False])
     g9 = obs["prn"] == 9
     assert np.isnan(obs["psr"][g9][0]) and np.isfinite(obs["adr"][g9][0])
+    assert any("1 MSM cells of a satellite or signal ID" in w for w in rep["warnings"]), rep["warnings"]
 
 
 def test_not_rtcm(tmp_path):

@@ -108,16 +108,22 @@ def _epoch_tow_s(system: str, msg) -> float:
     return (msg.DF416 % 7) * 86400.0 + msg.DF034 * 1e-3 - 3 * 3600.0  # UTC(SU) − 3 h: UTC; leap seconds later
 
 
-def _msm_rows(msg, system: str, level: int) -> dict[str, list]:
-    """One row per cell (satellite × signal) of an MSM message, raw fields only."""
+def _msm_rows(msg, system: str, level: int) -> tuple[dict[str, list], int]:
+    """One row per cell (satellite × signal) of an MSM message, raw fields only; and the number of
+    cells skipped for a satellite or signal ID that 10403.3 does not define (pyrtcm's "NA")."""
     from pyrtcm import parse_msm
 
-    meta, sats, cells = parse_msm(msg)
+    _, sats, cells = parse_msm(msg)
     by_prn = {s["PRN"]: s for s in sats}
     rows: dict[str, list] = {k: [] for k in ("prn", "signal", "rough_ms", "psr_fine", "phase_fine", "rate", "cn0",
                                              "lock", "half", "ext")}  # fmt: skip
     psr_key, phase_key = ("DF405", "DF406") if level == 7 else ("DF400", "DF401")
+    undefined = 0
     for c in cells:
+        sig = str(c["CELLSIG"])
+        if not (str(c["CELLPRN"]).isdigit() and len(sig) == 2 and sig[0].isdigit() and sig[1].isalpha()):
+            undefined += 1
+            continue
         s = by_prn[c["CELLPRN"]]
         rows["prn"].append(int(c["CELLPRN"]))
         rows["signal"].append("C" + str(c["CELLSIG"]))
@@ -133,7 +139,7 @@ def _msm_rows(msg, system: str, level: int) -> dict[str, list]:
         rows["lock"].append(c["DF407"] if level == 7 else c["DF402"])
         rows["half"].append(bool(c["DF420"]))
         rows["ext"].append(int(s.get("DF419", s.get("ExtSatInfo", 15))) if level == 7 else 15)
-    return rows
+    return rows, undefined
 
 
 def read_rtcm(path: Path, gps_week: int | None) -> tuple[dict, dict]:
@@ -153,7 +159,7 @@ def read_rtcm(path: Path, gps_week: int | None) -> tuple[dict, dict]:
                     "messages": {}, "warnings": []}
     parts: list[dict] = []
     stations: list[dict] = []
-    bad_parse = 0
+    bad_parse = undefined = 0
     for start, length in frames:
         payload = buf[start + 3 : start + 3 + length]
         number = (payload[0] << 4 | payload[1] >> 4) if length >= 2 else -1
@@ -171,14 +177,19 @@ def read_rtcm(path: Path, gps_week: int | None) -> tuple[dict, dict]:
                              "antenna_height_m": float(getattr(msg, "DF028", 0.0))})
             continue
         system, level = MSM_MESSAGES[number]
-        rows = _msm_rows(msg, system, level)
+        rows, n_undefined = _msm_rows(msg, system, level)
+        undefined += n_undefined
         rows["tow"] = [_epoch_tow_s(system, msg)] * len(rows["prn"])
         rows["system"] = [SYSTEMS[system]] * len(rows["prn"])
         rows["level"] = [level] * len(rows["prn"])
         rows["glo_day"] = [int(getattr(msg, "DF416", 0))] * len(rows["prn"])
-        parts.append(rows)
+        if rows["prn"]:
+            parts.append(rows)
     if bad_parse:
         report["skipped_records"] = bad_parse
+    if undefined:
+        report["warnings"].append(f"{undefined} MSM cells of a satellite or signal ID RTCM 10403.3 does not define "
+                                  f"skipped")
     unused = {k: v for k, v in report["messages"].items() if int(k) not in MSM_MESSAGES
               and int(k) not in STATION_MESSAGES}
     if unused:
