@@ -285,3 +285,53 @@ def test_rtcm_base_without_week_or_station(capsys, tmp_path):
     assert code == 0, err  # no 1005 and no header: the averaged SPP, warned
     assert "single-point fixes" in err
     assert Trial(tmp_path / "t.h5")["base/position"].attrs["source"] == "spp-average"
+
+
+def test_fuzz_mutated_stream_keeps_every_intact_frame(tmp_path):
+    """Seeded mutations of an MSM7 stream (bit flips, garbage, cuts): never anything but InputError, and
+    the epochs of the frames the mutation did not touch come out with identical values."""
+    from insgnss_cli.errors import InputError
+
+    full = tmp_path / "full.rtcm3"
+    rtcm_from_rinex(full, with_station=False)
+    data = full.read_bytes()
+    starts = [0]
+    while starts[-1] < len(data):
+        starts.append(starts[-1] + (((data[starts[-1] + 1] & 3) << 8) | data[starts[-1] + 2]) + 6)
+    data = data[: starts[20]]  # 20 epochs keep the test fast
+    starts = starts[:21]
+    ref, _ = read_rtcm_bytes(tmp_path, data)
+    rng = np.random.default_rng(23)
+    for case in range(40):
+        buf = bytearray(data)
+        k = int(rng.integers(0, 20))
+        a, b = starts[k], starts[k + 1]
+        how = case % 3
+        if how == 0:  # one bit flipped in frame k
+            i = int(rng.integers(a, b))
+            buf[i] ^= 1 << int(rng.integers(0, 8))
+        elif how == 1:  # garbage inserted inside frame k
+            i = int(rng.integers(a + 1, b))
+            buf[i:i] = rng.integers(0, 256, int(rng.integers(1, 40)), dtype=np.uint8).tobytes()
+        else:  # the stream cut inside frame k
+            del buf[int(rng.integers(a + 1, b)) :]
+        try:
+            got, rep = read_rtcm_bytes(tmp_path, bytes(buf))
+        except InputError:
+            continue
+        lost = set(range(k, 20)) if how == 2 else {k}
+        t_ref = ref["gnss/epochs"]["t"]
+        kept_t = [t for j, t in enumerate(t_ref) if j not in lost]
+        got_t = list(got["gnss/epochs"]["t"]) if got else []
+        assert set(kept_t) <= set(got_t), (case, how, k)
+        for t in kept_t:
+            a_rows = ref["gnss/obs"]["t"] == t
+            b_rows = got["gnss/obs"]["t"] == t
+            for col in ("prn", "signal", "psr", "adr", "cn0"):
+                np.testing.assert_array_equal(ref["gnss/obs"][col][a_rows], got["gnss/obs"][col][b_rows])
+
+
+def read_rtcm_bytes(tmp_path: Path, data: bytes):
+    p = tmp_path / "m.rtcm3"
+    p.write_bytes(data)
+    return read_rtcm(p, 1316)
