@@ -101,6 +101,20 @@ def test_multi_gnss_round_trip(tmp_path):
     assert_same_at_rinex_resolution(trial["gnss/obs"], parts["gnss/obs"])
 
 
+def test_ubx_trial_round_trip(tmp_path):
+    """A u-blox RXM-RAWX trial (GPS, Galileo, BeiDou, SBAS; values not on the RINEX grid, lock and
+    half-cycle flags) → RINEX → trial: every row, the values at RINEX resolution, the flags exact."""
+    convert(Sources(novatel=[shared_file("rtklibexplorer-gnss-imu/walk_0827/gnss_1730.ubx")]), tmp_path / "u.h5")
+    trial = Trial(tmp_path / "u.h5")
+    from insgnss_cli.commands.export_rinex import export_trial_rinex
+
+    s = export_trial_rinex(tmp_path / "u.h5", tmp_path / "out")
+    assert s["warnings"] == [] and set(s["files"]) == {"rover.obs", "nav.rnx"}
+    parts, _ = read_rinex(tmp_path / "out" / "rover.obs")
+    assert len(parts["gnss/obs"]) == len(trial["gnss/obs"]) > 30_000
+    assert_same_at_rinex_resolution(trial["gnss/obs"], parts["gnss/obs"])
+
+
 def _sv(system: int, prn: int) -> str:
     c = SYSTEM_TO_LETTER[int(system)]
     return f"{c}{int(prn) - PRN_OFFSET.get(c, 0):02d}"
