@@ -184,6 +184,24 @@ def test_msm4_msm7_every_system(tmp_path):
     assert any("1019 ×1" in w for w in rep["warnings"])
 
 
+def test_glonass_msm4_frequency_numbers_from_1020(tmp_path):
+    """MSM4 carries no GLONASS frequency number: slot 5's comes from its 1020 (DF040 = k + 7), slot 6 has none."""
+    lam5 = C / carrier_frequency_hz(SYSTEMS["GLONASS"], "C1C", 2)
+    fr, exp = msm_frame("GLONASS", 4, [(5, 3), (round(3600.0 * 1000), 27)],
+                        [_cell(5, "1C", 20_500_000.25, lam5, lock=7), _cell(6, "1C", 21_000_000.5, lam5, lock=7)])
+    eph_1020 = frame(_pack([(1020, 12), (5, 6), (2 + 7, 5), (0, 360 - 23)]))
+    path = tmp_path / "g.rtcm3"
+    path.write_bytes(eph_1020 + fr)
+    groups, rep = read_rtcm(path, WEEK)
+    obs = groups["gnss/obs"]
+    s5, s6 = obs["prn"] == 5, obs["prn"] == 6
+    assert obs["glo_freq"][s5][0] == 2
+    assert obs["adr"][s5][0] == pytest.approx(-exp[0][1]["phase_m"] / lam5, abs=1e-6)
+    assert np.isnan(obs["adr"][s6][0]) and np.isfinite(obs["psr"][s6][0])
+    assert any("1 GLONASS rows without a frequency number" in w for w in rep["warnings"]), rep["warnings"]
+    assert any("1020 ×1" in w for w in rep["warnings"])  # its orbit is still not decoded: said
+
+
 def test_invalid_values_cycle_slips_and_damaged_frames(tmp_path):
     lam = C / carrier_frequency_hz(SYSTEMS["GPS"], "C1C")
     blob = b""

@@ -15,8 +15,9 @@ their units, signal IDs mapped to RINEX codes, ``labelmsm=1``). Decoded:
   (+14 s), GLONASS DF416 day + DF034 time of day in UTC(SU) (−3 h + leap seconds). MSM carries
   no week: ``gps_week`` (``--gps-week`` or the rover's) places the first epoch; later epochs
   follow it across a week rollover.
-* GLONASS FDMA carriers need the frequency number: MSM7's extended satellite info (k + 7);
-  MSM4 lacks it, so those rows keep pseudorange and C/N0, and phase and Doppler stay NaN (counted).
+* GLONASS FDMA carriers need the frequency number: MSM7's extended satellite info (k + 7), else
+  the slot's 1020 ephemeris in the stream (DF040, k + 7); without either (MSM4 alone) the rows keep
+  pseudorange and C/N0, and phase and Doppler stay NaN (counted).
 * 1005/1006: the antenna reference point (ECEF, DF025-027) and 1006's antenna height → the
   report's ``station`` (``insgnss convert --base`` makes /base/position of it).
 
@@ -44,6 +45,7 @@ WEEK_S = 604_800.0
 MSM_MESSAGES = {1074: ("GPS", 4), 1077: ("GPS", 7), 1084: ("GLONASS", 4), 1087: ("GLONASS", 7),
                 1094: ("GALILEO", 4), 1097: ("GALILEO", 7), 1124: ("BEIDOU", 4), 1127: ("BEIDOU", 7)}
 STATION_MESSAGES = (1005, 1006)
+GLONASS_EPHEMERIS = 1020  # only its frequency channel number (DF040) is read
 
 # invalid-value codes (10403.3 DF notes) after pyrtcm's scaling: the most negative value of the field
 _INVALID = {"DF397": 255, "DF400": -(2**14) * 2.0**-24, "DF401": -(2**21) * 2.0**-29, "DF405": -(2**19) * 2.0**-29,
@@ -159,17 +161,21 @@ def read_rtcm(path: Path, gps_week: int | None) -> tuple[dict, dict]:
                     "messages": {}, "warnings": []}
     parts: list[dict] = []
     stations: list[dict] = []
+    glo_k: dict[int, int] = {}  # GLONASS slot → frequency channel number, from 1020
     bad_parse = undefined = 0
     for start, length in frames:
         payload = buf[start + 3 : start + 3 + length]
         number = (payload[0] << 4 | payload[1] >> 4) if length >= 2 else -1
         report["messages"][str(number)] = report["messages"].get(str(number), 0) + 1
-        if number not in MSM_MESSAGES and number not in STATION_MESSAGES:
+        if number not in MSM_MESSAGES and number not in STATION_MESSAGES and number != GLONASS_EPHEMERIS:
             continue
         try:
             msg = RTCMReader.parse(buf[start : start + 6 + length], labelmsm=1)
         except Exception:  # noqa: BLE001 - pyrtcm raises several types for a malformed payload: counted
             bad_parse += 1
+            continue
+        if number == GLONASS_EPHEMERIS:
+            glo_k[int(msg.DF038)] = int(msg.DF040) - 7
             continue
         if number in STATION_MESSAGES:
             stations.append({"message": number, "station_id": int(msg.DF003),
@@ -202,13 +208,14 @@ def read_rtcm(path: Path, gps_week: int | None) -> tuple[dict, dict]:
         if spread > 0.01:
             report["warnings"].append(f"station position changes by up to {spread:.3f} m over {len(stations)} "
                                       f"1005/1006 messages: the last one kept")
-    groups = _observation_groups(parts, gps_week, report, where) if parts else {}
+    groups = _observation_groups(parts, gps_week, glo_k, report, where) if parts else {}
     if not groups and not stations:
         raise InputError("no MSM4/MSM7 observations nor 1005/1006 station messages decoded", where)
     return groups, report
 
 
-def _observation_groups(parts: list[dict], gps_week: int | None, report: dict, where: str) -> dict:
+def _observation_groups(parts: list[dict], gps_week: int | None, glo_k: dict[int, int], report: dict,
+                        where: str) -> dict:
     from insgnss_cli.timing import gps_utc_offset_s
 
     if gps_week is None:
@@ -230,14 +237,17 @@ def _observation_groups(parts: list[dict], gps_week: int | None, report: dict, w
     t = np.round(t * 1e3) * 1e-3  # the tags are whole milliseconds
     signal = np.array([s.encode() for s in col["signal"]], dtype="S8")
     ext = col["ext"].astype(np.int64)
+    if glo_k:  # MSM4 (or MSM7 without it): the frequency number of the slot's 1020
+        from_1020 = np.array([glo_k.get(int(p), -8) + 7 for p in col["prn"]])
+        ext = np.where(glo & (ext > 13) & (from_1020 >= 0), from_1020, ext)
     k = np.where(glo & (ext <= 13), ext - 7, 0)
     freq = np.array([carrier_frequency_hz(int(sy), bytes(sg), int(kk))
                      for sy, sg, kk in zip(col["system"], signal, k, strict=True)])
     fdma_unknown = glo & (ext > 13) & np.isin(signal, [b"C1C", b"C1P", b"C2C", b"C2P"])
     freq[fdma_unknown] = np.nan
     if fdma_unknown.any():
-        report["warnings"].append(f"{int(fdma_unknown.sum())} GLONASS rows without a frequency number (MSM4): phase "
-                                  f"and Doppler not converted (NaN), pseudorange kept")
+        report["warnings"].append(f"{int(fdma_unknown.sum())} GLONASS rows without a frequency number (MSM4 and no "
+                                  f"1020 of the slot): phase and Doppler not converted (NaN), pseudorange kept")
     rough = col["rough_ms"].astype(np.float64)
     psr = (rough + col["psr_fine"].astype(np.float64)) * RANGE_PER_MS_M
     wavelength = C_LIGHT / freq
