@@ -2,7 +2,8 @@
 
 Precedence when several inputs provide the same group: an explicitly given IMU (``--adis``,
 ``--imu-text``), GNSS (``--gnss-text``) or reference (``--reference``) file replaces what the
-NovAtel logs carry for that group; the replaced messages are reported as skipped.
+NovAtel logs carry for that group; the replaced messages are reported as skipped. Base-station
+files (``--base``) are decoded by the same readers into ``/base/*`` (:mod:`insgnss_cli.basestation`).
 """
 
 from __future__ import annotations
@@ -32,10 +33,13 @@ class Sources:
     reference_format: str | None = None
     gps_week: int | None = None
     imu_type: str | None = None
+    base: list[Path] = field(default_factory=list)  # a base station's receiver files (RTK/PPK)
+    base_position: str | None = None  # "X,Y,Z" ECEF m
+    base_position_llh: str | None = None  # "LAT_DEG,LON_DEG,H_M"
 
     def files(self) -> list[Path]:
         extra = [self.adis, self.imu_text, self.gnss_text, self.reference_file]
-        return [Path(p) for p in [*self.novatel, *extra] if p is not None]
+        return [Path(p) for p in [*self.novatel, *extra, *self.base] if p is not None]
 
 
 @dataclass
@@ -49,7 +53,7 @@ EPHEMERIS_GROUPS = ("gnss/ephemeris", "gnss/glonass_ephemeris")
 
 
 def sniff(path: Path) -> str:
-    """What a receiver log is, by content: ``ubx``, ``rinex`` or ``novatel`` (anything else is
+    """What a receiver log is, by content: ``ubx``, ``rinex``, ``rtcm`` or ``novatel`` (anything else is
     left to the NovAtel decoder, which names what it is not)."""
     if not path.is_file():
         return "novatel"  # the NovAtel decoder says what is wrong with the path
@@ -59,13 +63,15 @@ def sniff(path: Path) -> str:
 
     if sniff_ubx(head):
         return "ubx"
-    from insgnss_cli.decode.sniff import sniff_rinex
+    from insgnss_cli.decode.sniff import sniff_rinex, sniff_rtcm
 
     try:
         if sniff_rinex(head) is not None:
             return "rinex"
     except InputError:
         return "rinex"  # a damaged RINEX file: its reader says what is wrong
+    if sniff_rtcm(head):
+        return "rtcm"
     return "novatel"
 
 
@@ -104,6 +110,13 @@ def decode_sources(src: Sources, progress=None) -> ConvertResult:
     ``progress(n_bytes)`` is called after each input file with its size."""
     if not src.files():
         raise InputError("no input files given")
+    if (src.base_position is not None or src.base_position_llh is not None) and not src.base:
+        raise InputError("--base-position/--base-position-llh need --base (the base station's files)")
+    if src.base and not (src.novatel or src.adis or src.imu_text or src.gnss_text or src.reference_file):
+        raise InputError("--base needs the rover's files too")
+    from insgnss_cli.basestation import given_position
+
+    given = given_position(src.base_position, src.base_position_llh)  # checked before any decoding
     done = progress or (lambda n: None)
     report: dict = {}
     groups: dict[str, Group] = {}
@@ -128,13 +141,18 @@ def decode_sources(src: Sources, progress=None) -> ConvertResult:
             )
         groups[name] = group
 
-    for p, kind in kinds.items():
+    # RTCM last: its MSM time tags need the week the other inputs carry
+    for p, kind in sorted(kinds.items(), key=lambda item: item[1] == "rtcm"):
         if kind == "novatel":
             continue
         if kind == "ubx":
             from insgnss_cli.decode.ubx import read_ubx
 
             parts, rep = read_ubx(p, src.gps_week)
+        elif kind == "rtcm":
+            from insgnss_cli.decode.rtcm import read_rtcm
+
+            parts, rep = read_rtcm(p, _gps_week(src, groups))
         else:
             from insgnss_cli.decode.rinex import read_rinex
 
@@ -172,7 +190,19 @@ def decode_sources(src: Sources, progress=None) -> ConvertResult:
         done(_size(src.reference_file))
     if not any(len(g) for g in groups.values()):
         raise InputError("no usable data in the inputs (" + ", ".join(p.name for p in src.files()) + ")")
-    return ConvertResult(groups, report, _warnings(report))
+    warnings = _warnings(report)
+    if src.base:
+        from insgnss_cli.basestation import decode_base
+
+        def decode(files: list[Path]) -> tuple[dict[str, Group], dict, list[str]]:
+            res = decode_sources(Sources(novatel=list(files), gps_week=_gps_week(src, groups),
+                                         imu_type=src.imu_type), progress)
+            return res.groups, res.report, [f"base: {w}" for w in res.warnings]
+
+        base_groups, report["base"], base_warnings = decode_base(src.base, given, groups, decode)
+        groups.update(base_groups)
+        warnings += base_warnings
+    return ConvertResult(groups, report, warnings)
 
 
 _ANOMALY_KEYS = ("bad_crc", "resyncs", "bytes_skipped", "truncated", "time_nonfinite", "time_outliers", "nonfinite",
@@ -197,10 +227,11 @@ def _warnings(report: dict) -> list[str]:
         parts.append("skipped " + ", ".join(f"{v} {k}{why(k)}" for k, v in sorted(skipped.items())))
     parts += nov.get("anomalies", [])
     parts += report.get("replaced", [])
-    for kind in ("ubx", "rinex"):
+    for kind in ("ubx", "rinex", "rtcm"):
         for name, rep in report.get(kind, {}).items():
             parts += [f"{name}: {w}" for w in rep.get("warnings", []) + rep.get("anomalies", [])]
-            counts = {k: rep[k] for k in ("bad_checksum", "truncated", "skipped_records") if rep.get(k)}
+            counts = {k: rep[k] for k in ("bad_checksum", "truncated", "bytes_skipped", "skipped_records")
+                      if rep.get(k)}
             counts.update({why: v["count"] if isinstance(v, dict) else v
                            for why, v in {**rep.get("skipped", {}), **rep.get("doubted", {})}.items()})
             failed = {s: v["failed"] for s, v in rep.get("navigation", {}).get("pages", {}).items() if v["failed"]}

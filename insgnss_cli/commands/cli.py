@@ -43,7 +43,7 @@ def _root(
 def convert(
     novatel_logs: list[Path] = typer.Argument(
         None, help="Receiver logs, recognised by content: NovAtel OEM4/6/7 (binary or ASCII), RINEX 2/3 obs/nav "
-        "(plain, gzip, Hatanaka), u-blox UBX; several files make one trial."
+        "(plain, gzip, Hatanaka), u-blox UBX, RTCM 3; several files make one trial."
     ),
     output: Path = typer.Option(..., "-o", "--output", help="Trial file to write (HDF5)."),
     adis: Path | None = typer.Option(None, "--adis", help="ADIS16488 raw frame file (docs/adis16488-frames.md)."),
@@ -59,6 +59,17 @@ def convert(
     imu_type: str | None = typer.Option(
         None, "--imu-type", help="NovAtel IMU type for RAWIMU/RAWIMUS logs (which do not carry it), e.g. ADIS16488."
     ),
+    base: list[Path] = typer.Option(
+        None, "--base", help="A base station's file (RTK/PPK), any format the rover's may be (RINEX obs/nav, UBX, "
+        "NovAtel, RTCM 3): its observations go to /base/obs, its ephemerides join the trial's. Repeat for several."
+    ),
+    base_position: str | None = typer.Option(
+        None, "--base-position", help="Base antenna position X,Y,Z (ECEF m). Default: RTCM 1005/1006 of the base "
+        "stream, else its RINEX header's APPROX POSITION XYZ, else the average of its own SPP (with a warning)."
+    ),
+    base_position_llh: str | None = typer.Option(
+        None, "--base-position-llh", help="Base antenna position LAT_DEG,LON_DEG,H_M (WGS84, ellipsoidal height)."
+    ),
 ) -> None:
     """Decode logs into an HDF5 trial (docs/conventions.md). Unusable parts are counted, never merged."""
     from insgnss_cli.convert import Sources
@@ -67,7 +78,8 @@ def convert(
     src = Sources(
         novatel=list(novatel_logs or []), adis=adis, imu_text=imu_text, imu_format=imu_format,
         gnss_text=gnss_text, gnss_format=gnss_format, reference_file=reference,
-        reference_format=reference_format, gps_week=gps_week, imu_type=imu_type,
+        reference_format=reference_format, gps_week=gps_week, imu_type=imu_type, base=list(base or []),
+        base_position=base_position, base_position_llh=base_position_llh,
     )
     from insgnss_cli.paths import check_output_file
 
@@ -394,16 +406,35 @@ def calibrate(
 
 @app.command()
 def export(
-    source: Path = typer.Argument(..., help="A process run folder, or its solution.h5."),
-    format_: str = typer.Option(None, "--format", help="kml | geojson | pos | csv (default: from -o's suffix)."),
+    source: Path = typer.Argument(..., help="A process run folder or its solution.h5, or a trial .h5 (for rinex)."),
+    format_: str = typer.Option(
+        None, "--format", help="kml | geojson | pos | csv for a solution (default: from -o's suffix); rinex for a "
+        "trial (the default for one): RINEX 3.04 rover.obs, base.obs and nav.rnx in the -o folder."),
     solution: str = typer.Option(
         None, "--solution", help="forward | smoothed (default: smoothed when the run has it)."),
-    output: Path = typer.Option(..., "-o", "--output", help="Output file."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output file (a folder for --format rinex)."),
 ) -> None:
-    """Export a run's solution as KML, GeoJSON, RTKLIB .pos or CSV (docs/export-formats.md)."""
-    from insgnss_cli.commands.export import export_solution, format_from_suffix
+    """Export a run's solution as KML, GeoJSON, RTKLIB .pos or CSV, or a trial's observations and navigation as
+    RINEX 3.04 (docs/export-formats.md)."""
+    from insgnss_cli.commands.export import export_solution, format_from_suffix, source_kind
 
-    fmt = format_ or format_from_suffix(output)
+    kind = source_kind(source)
+    fmt = (format_ or ("rinex" if kind == "trial" else format_from_suffix(output))).lower()
+    if kind != "other" and (fmt == "rinex") != (kind == "trial"):  # "other": the reader says what is wrong
+        raise InputError(f"--format {fmt} does not apply to a {kind}: --format rinex exports a trial (TRIAL.h5 of "
+                         f"insgnss convert), kml, geojson, pos and csv a run's solution", str(source))
+    if fmt == "rinex":
+        if solution is not None:
+            raise InputError("--solution applies to a run's solution, not to a trial's RINEX export")
+        from insgnss_cli.commands.export_rinex import export_trial_rinex
+
+        r = export_trial_rinex(source, output)
+        for w in r["warnings"]:
+            err_console.print(f"[yellow]warning:[/yellow] {w}", highlight=False, soft_wrap=True)
+        parts = [f"{name} ({st['epochs']} epochs, {st['rows']} rows)" if "epochs" in st else
+                 f"{name} ({sum(st['records'].values())} ephemerides)" for name, st in r["files"].items()]
+        console.print(f"wrote {output}: RINEX 3.04 " + ", ".join(parts), highlight=False, soft_wrap=True)
+        return
     s = export_solution(source, fmt, solution, output)
     console.print(f"wrote {s['out']}: {s['format']}, {s['solution']} solution, {s['rows_written']} of {s['rows']} "
                   f"epochs over {s['span_s']:.1f} s ({s['bytes'] / 1e6:.1f} MB)", highlight=False)
@@ -435,6 +466,19 @@ def _print_summary(s: dict) -> None:
     if spp.get("satellites_used_median"):
         console.print("SPP satellites used (median over fixes): "
                       + ", ".join(f"{k} {v:g}" for k, v in spp["satellites_used_median"].items()), highlight=False)
+    base = s.get("base")
+    if base:
+        if base.get("n"):
+            console.print(f"base: {base['n']} epochs from week/sow {base['start_week']}/{base['start_sow']:.3f} over "
+                          f"{base['duration_s']:.1f} s ({base.get('common_epochs_with_rover', 0)} in common with the "
+                          f"rover); systems {', '.join(base['systems'])}; signals {', '.join(base['signals'])}; median "
+                          f"{base['satellites_per_epoch_median']:g} satellites per epoch", highlight=False)
+        p = base.get("position")
+        if p:
+            x, y, z = p["r_e"]
+            console.print(f"base position: ECEF ({x:.3f}, {y:.3f}, {z:.3f}) m = {p['lat_deg']:.8f}°, "
+                          f"{p['lon_deg']:.8f}°, {p['h_m']:.3f} m; σ {p['sigma_m']:g} m; source {p['source']}",
+                          highlight=False)
     if s.get("reference_coverage"):
         console.print(f"reference covers {100 * s['reference_coverage']['fraction_of_imu_span']:.1f}% of the IMU span")
     nov = s["decode_report"].get("novatel")
