@@ -1,7 +1,7 @@
 # Real car drive (rtklibexplorer GNSS_IMU, 2025-07-08) with the dataset's *nominal* values only,
 # the starting point of `insgnss calibrate` (docs/calibration.md):
 #   insgnss calibrate configs/rtklibexplorer-drive-nominal.yaml
-#   insgnss process ../out/rtklibexplorer-drive-nominal-calibrate/calibrated.yaml
+#   insgnss process out/rtklibexplorer-drive-nominal-calibrate/calibrated.yaml   (from the repository root)
 # Compared with configs/rtklibexplorer-drive.yaml (hand-tuned on the same drive, docs/real-data-lc.md):
 # the README mounting without the measured misalignment, no IMU time offset, no GNSS velocity
 # latency and the ADIS16488 data-sheet noise. The filter settings (states, constraints,

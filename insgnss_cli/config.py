@@ -58,8 +58,9 @@ def kappa_problem(alpha: float, kappa: float, n: int) -> str | None:
 class TextSource(_Strict):
     path: Path = Field(description="Text file; relative to the config file's folder. Example: data/imu.txt")
     format: str = Field(description=(
-        "Its format: IMU kf-gins | rtklibexplorer; GNSS kf-gins | rtklib-pos; reference kf-gins-nav | rtklib-pos."
-        " Example: rtklib-pos"))
+        "Its format: IMU kf-gins | rtklibexplorer (a raw CSV needs its RTKLIB time tag FILE.csv.tag beside it; the "
+        "converted _sf.csv does not); GNSS kf-gins | rtklib-pos; reference kf-gins-nav | rtklib-pos. Example: "
+        "rtklib-pos"))
 
 
 class TrialSources(_Strict):
@@ -511,8 +512,9 @@ class Config(_Strict):
         "Example: {filter.kind: [ekf, ukf]}"))
 
 
-def apply_overrides(data: dict, overrides: list[str]) -> dict:
-    """``key.path=value`` (value parsed as YAML) applied to a config mapping."""
+def apply_overrides(data: dict, overrides: list[str], cli_paths: bool = False) -> dict:
+    """``key.path=value`` (value parsed as YAML) applied to a config mapping; ``cli_paths``: the values
+    come from a command line, their relative paths resolve against the current directory."""
     out = copy.deepcopy(data)
     for item in overrides:
         key, sep, raw = item.partition("=")
@@ -522,8 +524,29 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
             value = yaml.safe_load(raw)
         except yaml.YAMLError:
             raise InputError(f"--set {key}: value {raw!r} is not valid YAML") from None
-        _set_path(out, key.strip(), value)
+        _set_path(out, key.strip(), _cli_paths(key.strip(), value) if cli_paths else value)
     return out
+
+
+# config keys whose values are file or folder paths (their last part), and the words that are not paths
+_PATH_PARTS = {"dir", "adis", "novatel", "path", "trial", "reference"}
+_NOT_PATHS = {"trial", "none"}
+
+
+def _cli_paths(key: str, value: Any) -> Any:
+    """A ``--set`` value with its relative paths made absolute against the current directory: paths
+    typed on the command line mean where the user typed them (a config file's own paths mean its
+    folder, :func:`resolve_paths`)."""
+    last = key.split(".")[-1].split("[")[0]
+    if isinstance(value, dict):
+        return {k: _cli_paths(f"{key}.{k}", v) for k, v in value.items()}
+    if last not in _PATH_PARTS or key.split(".")[0] not in ("trial", "reference", "output"):
+        return value
+    if isinstance(value, list):
+        return [_cli_paths(key, v) for v in value]
+    if isinstance(value, str) and value not in _NOT_PATHS and not Path(value).is_absolute():
+        return str(Path.cwd() / value)
+    return value
 
 
 _KEY_PART = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[-?\d+\])*)")
@@ -690,5 +713,5 @@ def load_config(config: Path, overrides: list[str] | None = None) -> tuple[Confi
     data = load_yaml(config)
     if not isinstance(data, dict):
         raise InputError("expected a mapping at the top level", str(config))
-    data = apply_overrides(data, overrides or [])
+    data = apply_overrides(data, overrides or [], cli_paths=True)
     return resolve_paths(parse_model(Config, data, str(config)), config.resolve().parent), data

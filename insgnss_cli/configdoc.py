@@ -12,8 +12,9 @@ from typing import Any
 HEADER = """# Configuration reference
 
 `insgnss process CONFIG.yaml` reads a YAML mapping with the keys below; every section is
-optional except `trial`, unknown keys are refused, relative paths resolve against the config
-file's folder, and `--set key.path=value` overrides any key (value parsed as YAML).
+optional except `trial`, unknown keys are refused, relative paths in the file resolve against the
+config file's folder, and `--set key.path=value` overrides any key (value parsed as YAML; a relative
+path given with `--set` resolves against the current directory, where it was typed).
 Generated from the JSON Schema (`insgnss process --print-schema`) by
 `python -m insgnss_cli.configdoc > docs/config.md`; do not edit by hand.
 
@@ -87,26 +88,34 @@ def config_markdown() -> str:
     schema = Config.model_json_schema()
     defs: dict[str, Any] = schema.get("$defs", {})
     sections: list[tuple[str, str, dict]] = [("(top level)", "Config", schema)]
-    seen = {"Config"}
-    lines = [HEADER]
+    reached: dict[str, list[str]] = {"Config": ["(top level)"]}  # every key whose value a model is
     i = 0
-    while i < len(sections):
-        path, name, model = sections[i]
+    while i < len(sections):  # breadth first: a model's section where it is first reached
+        path, _, model = sections[i]
         i += 1
-        lines += ["", f"## `{path}`" if path != "(top level)" else "## Top level", ""]
+        for key, node in model.get("properties", {}).items():
+            full = key if path == "(top level)" else f"{path}.{key}"
+            for ref in _refs(node):
+                if ref in defs and ref not in reached:
+                    sections.append((full, ref, defs[ref]))
+                reached.setdefault(ref, [])
+                if full not in reached[ref]:
+                    reached[ref].append(full)
+    lines = [HEADER]
+    for path, name, model in sections:
+        keys = reached[name]
+        title = "Top level" if path == "(top level)" else ", ".join(f"`{k}`" for k in keys)
+        shared = f" ({name}: the same keys under each, written … below)" if len(keys) > 1 else ""
+        lines += ["", f"## {title}{shared}", ""]
         if model.get("description"):
             lines += [_cell(model["description"]), ""]
         lines += ["| key | type | default | description |", "|---|---|---|---|"]
         for key, node in model.get("properties", {}).items():
-            full = key if path == "(top level)" else f"{path}.{key}"
+            full = key if path == "(top level)" else f"{path if len(keys) == 1 else '…'}.{key}"
             bounds = _bounds(node)
             typ = _type(node) + (f" ({bounds})" if bounds else "")
             default = _default(node, key in model.get("required", []))
             lines.append(f"| `{full}` | {_cell(typ)} | {_cell(default)} | {_cell(node.get('description', ''))} |")
-            for ref in _refs(node):
-                if ref not in seen and ref in defs:
-                    seen.add(ref)
-                    sections.append((full, ref, defs[ref]))
     return "\n".join(lines) + "\n"
 
 

@@ -74,7 +74,7 @@ def check_replaceable(dest: Path, what: str = "output.dir", kind: str = "process
                          f"({', '.join(sorted(names)[:3])}{', ...' if len(names) > 3 else ''}): choose another folder",
                          str(dest))
     if have is not None and have != kind:
-        runs = sum(1 for p in dest.iterdir() if p.is_dir() and not p.name.startswith("."))
+        runs = sum(1 for p in dest.iterdir() if p.is_dir() and folder_kind(p) == "process")
         inside = f", {runs} run folder{'s' if runs != 1 else ''}" if runs else ""
         theirs = ", ".join(sorted(names & set(KIND_FILES[have])))
         raise InputError(f"{what} holds the results of {KIND_WORDS[have]} ({theirs}{inside}); {KIND_WORDS[kind]} "
@@ -166,3 +166,17 @@ def final_paths(files: list[Path], tmp: Path, dest: Path) -> list[Path]:
         except ValueError:
             out.append(f)
     return out
+
+
+@contextmanager
+def no_leftovers(dest: Path) -> Iterator[None]:
+    """A run that fails leaves no folder it made: when ``dest`` did not exist before and holds only the
+    trial cache (``.cache``) afterwards, it is removed with it."""
+    dest = Path(dest)
+    existed = dest.exists()
+    try:
+        yield
+    except BaseException:
+        if not existed and dest.is_dir() and {p.name for p in dest.iterdir()} <= {".cache"}:
+            shutil.rmtree(dest, ignore_errors=True)
+        raise

@@ -19,7 +19,8 @@ from insgnss_cli.errors import InputError
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
-    help="GNSS/INS post-processing: decode NovAtel and ADIS16488 logs, run EKF/UKF LC/TC filters, report RMS.",
+    help="GNSS/INS post-processing: decode NovAtel, u-blox UBX, RINEX, RTCM 3, ADIS16488 and text logs; RTK; run "
+    "EKF/UKF loosely/tightly coupled filters and smoothers; report RMS against a reference.",
     pretty_exceptions_enable=False,
 )
 console = Console(width=None if sys.stdout.isatty() else 140)
@@ -47,8 +48,10 @@ def convert(
     ),
     output: Path = typer.Option(..., "-o", "--output", help="Trial file to write (HDF5)."),
     adis: Path | None = typer.Option(None, "--adis", help="ADIS16488 raw frame file (docs/adis16488-frames.md)."),
-    imu_text: Path | None = typer.Option(None, "--imu-text", help="IMU text file."),
-    imu_format: str | None = typer.Option(None, "--imu-format", help="kf-gins | rtklibexplorer"),
+    imu_text: Path | None = typer.Option(None, "--imu-text", help="IMU text file (needs --imu-format). An "
+                                         "rtklibexplorer raw CSV needs its RTKLIB time tag FILE.csv.tag beside it."),
+    imu_format: str | None = typer.Option(None, "--imu-format", help="kf-gins (7 columns, space- or comma-"
+                                          "separated) | rtklibexplorer (raw CSV + .tag, or the converted _sf.csv)"),
     gnss_text: Path | None = typer.Option(None, "--gnss-text", help="GNSS solution text file."),
     gnss_format: str | None = typer.Option(None, "--gnss-format", help="kf-gins | rtklib-pos"),
     reference: Path | None = typer.Option(None, "--reference", help="Reference trajectory file."),
@@ -176,7 +179,8 @@ def load_config(config: Path, overrides: list[str] | None = None):
 def process(
     config: Path = typer.Argument(None, help="Processing config (YAML); see configs/."),
     set_: list[str] = typer.Option(
-        None, "--set", help="Override a config key: --set filter.states=27 (value parsed as YAML). Repeatable."
+        None, "--set", help="Override a config key: --set filter.states=27 (value parsed as YAML; relative "
+        "paths against the current directory). Repeatable."
     ),
     print_schema: bool = typer.Option(False, "--print-schema", help="Print the config's JSON Schema and exit."),
     print_report_schema: bool = typer.Option(
@@ -228,7 +232,7 @@ def process(
     if smoothed is not None:
         console.print(rich_table(smoothed, "smoothed"))
     console.print(f"wrote {res.out_dir}: {len(res.files)} files; {timing_sentence(res.report['timing'])}",
-                  highlight=False)
+                  highlight=False, soft_wrap=True)
     for w in res.report.get("warnings", []):  # what the run dropped or doubted (report.json warnings)
         err_console.print(f"[yellow]warning:[/yellow] {w}", highlight=False, soft_wrap=True)
     if health["verdict"] != "ok":

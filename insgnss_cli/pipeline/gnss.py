@@ -33,6 +33,12 @@ def gnss_measurements(trial: Trial, cfg: Config, t0: float, span_s: float,
     g = cfg.gnss
     source = source or g.source
     check_windows(cfg, span_s)
+    if source == "spp" and "gnss/obs" not in trial:
+        need = "tight coupling (filter.coupling: tc)" if cfg.filter.coupling == "tc" else "gnss.source: spp"
+        raise InputError(f"{need} needs raw pseudoranges and the trial has none: give receiver logs with raw "
+                         "observations (NovAtel RANGE/RANGECMP, u-blox RXM-RAWX, RINEX observation files, RTCM 3 "
+                         "MSM), or use filter.coupling: lc with gnss.source bestpos or text",
+                         "filter.coupling" if cfg.filter.coupling == "tc" else "gnss.source")
     selection_info: dict = {}
     if source == "spp":
         # this run's SPP: of the configured systems/signals and the visibility-reduced set (the

@@ -21,13 +21,19 @@ from insgnss_cli.pipeline.gnss import gnss_measurements, tc_isb_systems
 from insgnss_cli.pipeline.inputs import imu_in_body, load_trial
 from insgnss_cli.pipeline.reference import reference_for
 from insgnss_cli.pipeline.results import RunContext, isb_report, publish
+from insgnss_cli.rundir import no_leftovers
 from insgnss_cli.store import Trial
 
 DEG = math.pi / 180.0
 
 
 def run(cfg: Config, config_text: str = "", progress: Callable[[float, float, int], None] | None = None) -> Results:
-    """Run one configuration end to end and write its outputs."""
+    """Run one configuration end to end and write its outputs (a failed run leaves no folder it made)."""
+    with no_leftovers(cfg.output.dir):
+        return _run(cfg, config_text, progress)
+
+
+def _run(cfg: Config, config_text: str, progress: Callable[[float, float, int], None] | None) -> Results:
     wall0 = time.perf_counter()
     preload_blas()  # before the first compiled call (numba_cache.py)
     trial = load_trial(cfg)
