@@ -18,6 +18,7 @@ rtklibexplorer IMU data stay in the IMU's own frame (the mounting is configured 
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,7 +27,6 @@ import numpy as np
 
 from insgnss_cli import GPS_WEEK_S
 from insgnss_cli.errors import InputError
-from insgnss_cli.nav.earth import C_e_l, ecef_to_geodetic
 from insgnss_cli.schema import Group, make_group
 from insgnss_cli.timing import GPS_EPOCH_MINUS_UNIX_EPOCH_S, gps_time, monotonic_mask
 
@@ -51,117 +51,292 @@ GNSS_TEXT_FORMATS = ("kf-gins", "rtklib-pos")
 REFERENCE_FORMATS = ("kf-gins-nav", "rtklib-pos")
 
 # ---------------------------------------------------------------------------------------------
-# Reading lines and numeric tables
+# Reading numeric tables, in blocks of a few MB split at line ends
+#
+# Each block goes to numpy's C reader (np.loadtxt on the block's bytes, about 6× faster than on a
+# list of Python lines) when it has no comment character; the row count must then equal the
+# block's line count (no blank line skipped). A block with comments, blank lines or a line the C
+# reader refuses is read line by line (the exact line numbers, counts and the one-line error).
+
+CHUNK_BYTES = 2 << 20  # block size: numpy's per-call costs are paid off at ~0.5 MB; memory grows with it
+COMMENTS = ("#", "%")
+_COMMENT_BYTES = (b"#", b"%")
+_SNIFF_LINES = 2  # data lines a format looks at to choose its layout
 
 
 def read_bytes(path: str | os.PathLike) -> bytes:
     """The whole file; a missing file, a directory or an unreadable file is an InputError."""
     where = os.fspath(path)
+    with _open_text(where) as f:
+        return _read(f, -1, where)
+
+
+def _open_text(where: str):
     if os.path.isdir(where):
         raise InputError("is a directory, expected a file", where)
     try:
-        with open(where, "rb") as f:
-            return f.read()
+        return open(where, "rb")
     except OSError as exc:
         raise InputError(exc.strerror or str(exc), where) from None
 
 
+def _read(f, size: int, where: str) -> bytes:
+    try:
+        return f.read(size)
+    except OSError as exc:
+        raise InputError(exc.strerror or str(exc), where) from None
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """How a format's data lines are read (chosen from its first data lines)."""
+
+    ncols: tuple[int, ...]  # allowed column counts
+    sep: str | None = None  # None: whitespace
+    as_space: bytes = b""  # characters read as separators (RTKLIB dates and times: "/" and ":")
+    partial_ends: bool = False  # a logger's file: the first data line and an unterminated last line are cut
+
+    def separator(self) -> str:
+        return "whitespace-separated" if self.sep is None else f"{self.sep!r}-separated"
+
+
 @dataclass
-class _Lines:
-    """Data lines of a text file (comments and blank lines removed), with their 1-based numbers."""
+class _Table:
+    """The numeric rows of a text file, with their 1-based line numbers and what was skipped."""
 
     path: str
-    raw: bytes
-    lines: list[str]
+    data: np.ndarray
     numbers: np.ndarray
-    header: list[str]
-    total: int
+    header: list[str]  # comment lines
+    first: list[str]  # the first data lines (stripped), as the format saw them
+    total: int  # lines in the file
+    size: int  # bytes in the file
+    lf_only: int  # line ends that are a bare LF (no CR before it), counted with ``ends``
+    ends: np.ndarray | None = None  # byte offset just after each row's line (when asked for)
     skipped: dict[str, int] = field(default_factory=dict)
 
     def where(self, i: int) -> str:
         return f"{self.path}:{int(self.numbers[i])}"
 
+    def count(self, reason: str, n: int) -> None:
+        if n:
+            self.skipped[reason] = self.skipped.get(reason, 0) + n
+
     def take(self, index: slice | np.ndarray, reason: str) -> None:
-        """Keep only lines[index]; count the others as skipped for ``reason``."""
-        sel = np.arange(len(self.lines))[index]
-        dropped = len(self.lines) - len(sel)
-        if dropped:
-            self.skipped[reason] = self.skipped.get(reason, 0) + dropped
-        self.lines = [self.lines[i] for i in sel]
-        self.numbers = self.numbers[sel]
+        """Keep only rows[index]; count the others as skipped for ``reason``."""
+        before = len(self.numbers)
+        self.data, self.numbers = self.data[index], self.numbers[index]
+        if self.ends is not None:
+            self.ends = self.ends[index]
+        self.count(reason, before - len(self.numbers))
 
 
-def _load_lines(path: str | os.PathLike, comments: tuple[str, ...] = ("#", "%")) -> _Lines:
+class _Rows:
+    """A float table filled block by block: sized from the file size and the rows per byte so
+    far, grown by at least a quarter when the estimate was short."""
+
+    def __init__(self) -> None:
+        self.buf: np.ndarray | None = None
+        self.n = 0
+
+    def add(self, d: np.ndarray, estimate: int) -> None:
+        if self.buf is None:
+            self.buf = np.empty((max(estimate, len(d)), d.shape[1]))
+        elif self.n + len(d) > len(self.buf):
+            grown = np.empty((max(self.n + len(d), estimate, len(self.buf) * 5 // 4), self.buf.shape[1]))
+            grown[: self.n] = self.buf[: self.n]
+            self.buf = grown
+        self.buf[self.n: self.n + len(d)] = d
+        self.n += len(d)
+
+    def array(self) -> np.ndarray:
+        return np.zeros((0, 0)) if self.buf is None else self.buf[: self.n]
+
+
+def _first_data_lines(f, where: str) -> tuple[list[str], list[str], int]:
+    """The first data lines (stripped) of the file's first block, the comment lines before them,
+    and the byte offset after the first data line (0 if none)."""
+    head = _read(f, CHUNK_BYTES, where)
+    f.seek(0)
+    found: list[str] = []
+    comments: list[str] = []
+    pos = cut = 0
+    while pos < len(head) and len(found) < _SNIFF_LINES:
+        end = head.find(b"\n", pos)
+        end = len(head) if end < 0 else end + 1
+        s = head[pos:end].decode("latin-1").strip()
+        if s and not s.startswith(COMMENTS):
+            found.append(s)
+            cut = cut or end
+        elif s and not found:
+            comments.append(s)
+        pos = end
+    return found, comments, cut
+
+
+def _blocks(f, where: str, first_cut: int):
+    """(offset, bytes) pieces of the file ending at line ends (the last may not): the head up to
+    ``first_cut``, then blocks of about CHUNK_BYTES."""
+    if first_cut:
+        yield 0, _read(f, first_cut, where)
+    offset, tail = first_cut, b""
+    while True:
+        block = _read(f, CHUNK_BYTES, where)
+        if not block:
+            break
+        cut = block.rfind(b"\n") + 1
+        if cut == 0:
+            tail += block
+            continue
+        piece, tail = tail + block[:cut], block[cut:]
+        yield offset, piece
+        offset += len(piece)
+    if tail:
+        yield offset, tail
+
+
+def _read_table(path: str | os.PathLike, layout_of: Callable[[list[str], list[str]], _Layout],
+                need_ends: bool = False) -> _Table:
+    """Parse a text file's data lines as a float table (see the section comment); ``layout_of``
+    gets the first data lines and the comment lines before them. Non-finite rows are dropped and
+    counted."""
     where = os.fspath(path)
-    raw = read_bytes(where)
-    if not raw.strip():
-        raise InputError("empty file", where)
-    nul = raw.find(b"\0")
-    if nul >= 0:
-        raise InputError("binary data (NUL byte), expected a text file", f"{where}@{nul}")
-    text = raw.decode("latin-1").split("\n")  # latin-1: one char per byte, offsets stay aligned
-    if text and text[-1] == "":
-        text.pop()
-    stripped = [s.strip() for s in text]
-    is_comment = [s.startswith(comments) for s in stripped]
-    keep = [i for i, s in enumerate(stripped) if s and not is_comment[i]]
-    header = [s for s, c in zip(stripped, is_comment, strict=True) if c]
-    skipped = {"comment": len(header), "blank": len(text) - len(keep) - len(header)}
-    lines = _Lines(where, raw, [stripped[i] for i in keep], np.array(keep, dtype=np.int64) + 1, header,
-                   len(text), {k: v for k, v in skipped.items() if v})
-    if not lines.lines:
+    with _open_text(where) as f:
+        first, comments, first_cut = _first_data_lines(f, where)
+        layout = layout_of(first, comments) if first else _Layout((0,))
+        file_size = os.fstat(f.fileno()).st_size
+        tab = _Table(where, np.zeros((0, 0)), np.zeros(0, np.int64), [], first, 0, 0, 0)
+        rows, numbers, ends = _Rows(), [], []
+        allowed, line0, last = layout.ncols, 1, b"\n"
+        translate = bytes.maketrans(layout.as_space, b" " * len(layout.as_space)) if layout.as_space else None
+        for offset, piece in _blocks(f, where, first_cut):
+            nul = piece.find(b"\0")
+            if nul >= 0:
+                raise InputError("binary data (NUL byte), expected a text file", f"{where}@{offset + nul}")
+            head = offset == 0 and first_cut > 0
+            nl = piece.count(b"\n")
+            n_lines = nl + (not piece.endswith(b"\n"))
+            tab.size += len(piece)
+            if need_ends:
+                tab.lf_only += nl - piece.count(b"\r\n")
+            last = piece[-1:]
+            body = piece
+            if layout.partial_ends and not head and last != b"\n":  # the logger stopped mid-line
+                tail = piece[piece.rfind(b"\n") + 1:].strip()
+                if tail and not tail.startswith(_COMMENT_BYTES):
+                    body = piece[: piece.rfind(b"\n") + 1]
+                    tab.count("partial", 1)
+            d, num = _parse_block(tab, body, line0, body.count(b"\n") + (not body.endswith(b"\n") and bool(body)),
+                                  layout, allowed, translate, head)
+            if len(d):
+                allowed = (d.shape[1],)
+                rows.add(d, int((rows.n + len(d)) / max(tab.size, 1) * file_size * 1.02) + 16)
+                numbers.append(num)
+                if need_ends:
+                    line_end = offset + np.append(np.flatnonzero(np.frombuffer(piece, np.uint8) == 10) + 1,
+                                                  len(piece))
+                    ends.append(line_end[num - line0])
+            line0 += n_lines
+    tab.total = line0 - 1
+    if rows.n == 0:
+        if not tab.header and tab.skipped.get("blank", 0) == tab.total:
+            raise InputError("empty file", where)
+        if tab.skipped.get("partial"):
+            raise InputError("no complete data lines (the first and an unterminated last line are cut)", where)
         raise InputError("no data lines (only comments or blank lines)", where)
-    return lines
-
-
-def _table(lines: _Lines, ncols: tuple[int, ...], sep: str | None = None,
-           prepare: Callable[[str], str] | None = None) -> np.ndarray:
-    """Parse the data lines as a float table with one of the allowed column counts."""
-    text = lines.lines if prepare is None else [prepare(s) for s in lines.lines]
-    try:
-        data = np.loadtxt(text, dtype=np.float64, delimiter=sep, comments=None, ndmin=2)
-    except ValueError as exc:
-        raise _diagnose(lines, text, sep, ncols, exc) from None
-    if data.shape[1] not in ncols:
-        raise _column_error(ncols, data.shape[1], lines.where(0))
-    finite = np.all(np.isfinite(data), axis=1)
+    tab.data, tab.numbers = rows.array(), np.concatenate(numbers)
+    tab.ends = np.concatenate(ends) if need_ends else None
+    finite = np.isfinite(tab.data).all(axis=1)
     if not finite.all():  # "nan"/"inf" tokens parse as numbers: such rows are dropped and counted
         if not finite.any():
-            raise InputError("every data line has a NaN or infinite value", lines.path)
-        lines.take(np.flatnonzero(finite), "non-finite value")
-        data = data[finite]
-    return data
+            raise InputError("every data line has a NaN or infinite value", where)
+        tab.take(np.flatnonzero(finite), "non-finite value")
+    return tab
 
 
-def _column_error(ncols: tuple[int, ...], found: int, where: str) -> InputError:
-    return InputError(f"expected {' or '.join(map(str, ncols))} columns, found {found}", where)
+def _parse_block(tab: _Table, piece: bytes, line0: int, n_lines: int, layout: _Layout,
+                 allowed: tuple[int, ...], translate: bytes | None, head: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and line numbers of one block: numpy's C reader when the block is plain numbers only."""
+    if not piece:
+        return np.zeros((0, 1)), np.zeros(0, np.int64)
+    if not head and not any(c in piece for c in _COMMENT_BYTES):
+        src = piece if translate is None else piece.translate(translate)
+        try:
+            d = np.loadtxt(io.BytesIO(src), dtype=np.float64, delimiter=layout.sep, comments=None, ndmin=2,
+                           encoding="latin-1")
+        except ValueError:
+            d = None
+        if d is not None and len(d) == n_lines and d.shape[1] in allowed:
+            return d, np.arange(line0, line0 + n_lines, dtype=np.int64)
+    return _parse_lines(tab, piece, line0, layout, allowed, translate, head)
 
 
-def _diagnose(lines: _Lines, text: list[str], sep: str | None, ncols: tuple[int, ...],
-              exc: ValueError) -> InputError:
+def _parse_lines(tab: _Table, piece: bytes, line0: int, layout: _Layout, allowed: tuple[int, ...],
+                 translate: bytes | None, head: bool) -> tuple[np.ndarray, np.ndarray]:
+    """One block line by line: comments go to the header, blank lines are counted, the rest parsed."""
+    text = piece.decode("latin-1").split("\n")  # latin-1: one char per byte, offsets stay aligned
+    if text and text[-1] == "":
+        text.pop()
+    data, numbers = [], []
+    for i, line in enumerate(text):
+        s = line.strip()
+        if not s:
+            tab.count("blank", 1)
+        elif s.startswith(COMMENTS):
+            tab.header.append(s)
+            tab.count("comment", 1)
+        else:
+            data.append(s)
+            numbers.append(line0 + i)
+    if head and layout.partial_ends and data:  # the logger started mid-line
+        data, numbers = data[1:], numbers[1:]
+        tab.count("partial", 1)
+    num = np.array(numbers, dtype=np.int64)
+    if not data:
+        return np.zeros((0, allowed[0] if allowed[0] else 1)), num
+    prepared = data if translate is None else [s.translate({c: " " for c in layout.as_space}) for s in data]
+    try:
+        d = np.loadtxt(prepared, dtype=np.float64, delimiter=layout.sep, comments=None, ndmin=2)
+    except ValueError as exc:
+        raise _diagnose(tab.path, num, data, prepared, layout, allowed, exc) from None
+    if d.shape[1] not in allowed:
+        raise _column_error(allowed, d.shape[1], f"{tab.path}:{int(num[0])}", layout)
+    return d, num
+
+
+def _column_error(ncols: tuple[int, ...], found: int, where: str, layout: _Layout) -> InputError:
+    return InputError(f"expected {' or '.join(map(str, ncols))} columns, found {found} "
+                      f"({layout.separator()})", where)
+
+
+def _diagnose(path: str, numbers: np.ndarray, original: list[str], text: list[str], layout: _Layout,
+              ncols: tuple[int, ...], exc: ValueError) -> InputError:
     """The first line that breaks the table (column count or a non-numeric field), in file order."""
+    sep = layout.sep
     first = len(text[0].split(sep))
     allowed = (first,) if first in ncols else ncols
     for i, line in enumerate(text):
         row = line.split(sep)
+        where = f"{path}:{int(numbers[i])}"
         if len(row) not in allowed:
-            return _column_error(allowed, len(row), lines.where(i))
+            return _column_error(allowed, len(row), where, layout)
         for j, tok in enumerate(row):
             try:
                 float(tok)
             except ValueError:
-                original = [c.strip() for c in lines.lines[i].split(sep)]  # column as the user sees it
-                col = original.index(tok.strip()) + 1 if tok.strip() in original else j + 1
-                return InputError(f"not a number in column {col}: {tok.strip()[:40]!r}", lines.where(i))
-    return InputError(f"unreadable numeric table ({exc})", lines.path)
+                cols = [c.strip() for c in original[i].split(sep)]  # column as the user sees it
+                col = cols.index(tok.strip()) + 1 if tok.strip() in cols else j + 1
+                return InputError(f"not a number in column {col}: {tok.strip()[:40]!r} ({layout.separator()})",
+                                  where)
+    return InputError(f"unreadable numeric table ({exc})", path)
 
 
-def _report(lines: _Lines, fmt: str, **extra: object) -> dict:
+def _report(lines: _Table, fmt: str, **extra: object) -> dict:
     return {"file": lines.path, "format": fmt, "lines_read": lines.total, "skipped": dict(lines.skipped),
             **extra}
 
 
-def _clean_time(t: np.ndarray, lines: _Lines, report: dict) -> np.ndarray:
+def _clean_time(t: np.ndarray, lines: _Table, report: dict) -> np.ndarray:
     """Mask of rows to keep (time strictly increasing); fills duplicates/backwards/gaps in report."""
     keep, check = monotonic_mask(t, gap_factor=GAP_FACTOR)
     report.update(check.as_dict())
@@ -171,7 +346,15 @@ def _clean_time(t: np.ndarray, lines: _Lines, report: dict) -> np.ndarray:
     return keep
 
 
-def _sow_to_gps(week: int | None, sow: np.ndarray, lines: _Lines, fmt: str) -> np.ndarray:
+def _kept(t: np.ndarray, lines: _Table, report: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Times and rows after :func:`_clean_time` (no copy when every row is kept)."""
+    keep = _clean_time(t, lines, report)
+    if keep.all():
+        return t, lines.data
+    return t[keep], lines.data[keep]
+
+
+def _sow_to_gps(week: int | None, sow: np.ndarray, lines: _Table, fmt: str) -> np.ndarray:
     """GPS seconds from seconds of week; a wrap of the week (sow drops by > half a week) adds a week."""
     if week is None:
         raise InputError(f"{fmt} files give seconds of week only: the GPS week (gps_week) is needed",
@@ -190,12 +373,10 @@ def _rate_hz(t: np.ndarray) -> float:
 
 def read_kf_gins_imu(path: str | os.PathLike, gps_week: int | None) -> tuple[Group, dict]:
     """KF-GINS IMU text: sow, Δθx Δθy Δθz [rad], Δvx Δvy Δvz [m/s] in FRD → imu group (body RFU axes)."""
-    lines = _load_lines(path)
-    data = _table(lines, (7,))
+    lines = _read_table(path, lambda first, header: _Layout((7,)))
     report = _report(lines, "kf-gins-imu")
-    t = _sow_to_gps(gps_week, data[:, 0], lines, "kf-gins")
-    keep = _clean_time(t, lines, report)
-    t, d = t[keep], data[keep]
+    t = _sow_to_gps(gps_week, lines.data[:, 0], lines, "kf-gins")
+    t, d = _kept(t, lines, report)
     attrs = {"sensor": "unknown (KF-GINS text)", "rate_hz": _rate_hz(t), "source": "kf-gins-imu-text",
              "axes": "body: x right, y forward, z up (mapped from KF-GINS forward-right-down)",
              "source_frame": "FRD"}
@@ -205,12 +386,10 @@ def read_kf_gins_imu(path: str | os.PathLike, gps_week: int | None) -> tuple[Gro
 
 def read_kf_gins_gnss(path: str | os.PathLike, gps_week: int | None) -> tuple[Group, Group | None, dict]:
     """KF-GINS GNSS text: sow, lat lon [deg], h, σN σE σD [m] (+ vN vE vD σvN σvE σvD) → gnss/pos, gnss/vel."""
-    lines = _load_lines(path)
-    data = _table(lines, (7, 13))
+    lines = _read_table(path, lambda first, header: _Layout((7, 13)))
     report = _report(lines, "kf-gins-gnss")
-    t = _sow_to_gps(gps_week, data[:, 0], lines, "kf-gins")
-    keep = _clean_time(t, lines, report)
-    t, d = t[keep], data[keep]
+    t = _sow_to_gps(gps_week, lines.data[:, 0], lines, "kf-gins")
+    t, d = _kept(t, lines, report)
     n = len(t)
     attrs = {"source": "kf-gins-gnss-text", "nsats": "-1 = not in the file", "sol_type": "-1 = not in the file"}
     pos = make_group("gnss/pos", attrs, t=t, lat=d[:, 1] * DEG, lon=d[:, 2] * DEG, h=d[:, 3],
@@ -236,12 +415,10 @@ def read_kf_gins_nav(path: str | os.PathLike) -> tuple[Group, dict]:
     the same order (heading, then pitch, then roll), so the values carry over unchanged; heading
     is wrapped to [0, 2π).
     """
-    lines = _load_lines(path)
-    d = _table(lines, (11,))
+    lines = _read_table(path, lambda first, header: _Layout((11,)))
     report = _report(lines, "kf-gins-nav")
-    t = gps_time(d[:, 0], d[:, 1])
-    keep = _clean_time(t, lines, report)
-    t, d = t[keep], d[keep]
+    t = gps_time(lines.data[:, 0], lines.data[:, 1])
+    t, d = _kept(t, lines, report)
     attrs = {"source": "kf-gins-nav-text", "status": "-1 = not in the file",
              "source_frame": "NED, FRD Euler angles (same physical roll/pitch/heading)"}
     ref = make_group("reference", attrs, t=t, lat=d[:, 2] * DEG, lon=d[:, 3] * DEG, h=d[:, 4],
@@ -285,20 +462,20 @@ class _PosColumns:
     time_system: str  # "GPST" | "UTC" | "JST"
 
 
-def _pos_layout(lines: _Lines) -> _PosColumns:
-    cols = [h for h in lines.header if any(k in h for k in ("latitude", "x-ecef", "e-baseline"))]
+def _pos_layout(header: list[str], where: str) -> _PosColumns:
+    cols = [h for h in header if any(k in h for k in ("latitude", "x-ecef", "e-baseline"))]
     if not cols:
         return _PosColumns("llh", "GPST")
     head = cols[-1]
     if "e-baseline" in head:
         raise InputError("RTKLIB ENU-baseline solutions are not supported (export lat/lon/height or "
-                         "ECEF x/y/z)", lines.path)
+                         "ECEF x/y/z)", where)
     if "latitude(d'" in head:
-        raise InputError("RTKLIB lat/lon in deg-min-sec are not supported (export in degrees)", lines.path)
+        raise InputError("RTKLIB lat/lon in deg-min-sec are not supported (export in degrees)", where)
     system = head.lstrip("%").split()[0].upper()
     if system not in ("GPST", *_TIME_SYSTEM_OFFSET_FROM_UTC_S):
         raise InputError(f"unknown time system {system!r} in the column header (expected GPST, UTC, JST)",
-                         lines.path)
+                         where)
     return _PosColumns("xyz" if "x-ecef" in head else "llh", system)
 
 
@@ -329,17 +506,24 @@ def _pos_time(d: np.ndarray, calendar: bool, time_system: str) -> np.ndarray:
 
 
 def _parse_rtklib_pos(path: str | os.PathLike) -> _PosSolution:
-    lines = _load_lines(path, comments=("%", "#"))
-    layout = _pos_layout(lines)
-    calendar = "/" in lines.lines[0].split()[0]
-    prepare = (lambda s: s.replace("/", " ").replace(":", " ")) if calendar else None
+    columns: list[_PosColumns] = []
+
+    def layout_of(first: list[str], header: list[str]) -> _Layout:  # Y/M/D h:m:s or week, seconds of week
+        columns.append(_pos_layout(header, os.fspath(path)))
+        nt = 6 if "/" in first[0].split()[0] else 2
+        return _Layout((nt + 13, nt + 22), as_space=b"/:" if nt == 6 else b"")
+
+    lines = _read_table(path, layout_of)
+    layout = columns[0]
+    calendar = "/" in lines.first[0].split()[0]
     nt = 6 if calendar else 2
-    d = _table(lines, (nt + 13, nt + 22), prepare=prepare)
-    t = _pos_time(d, calendar, layout.time_system)
+    t = _pos_time(lines.data, calendar, layout.time_system)
     report = _report(lines, "rtklib-pos", time_system=layout.time_system, position=layout.kind)
-    keep = _clean_time(t, lines, report)
-    t, s = t[keep], d[keep, nt:]
+    t, d = _kept(t, lines, report)
+    s = d[:, nt:]
     if layout.kind == "xyz":
+        from insgnss_cli.nav.earth import C_e_l, ecef_to_geodetic  # numba-compiled: ~100 MB, only here
+
         lat, lon, h = ecef_to_geodetic(np.ascontiguousarray(s[:, 0:3]))
         C = C_e_l(lat, lon)
         sigma = _sigma_enu_from_ecef(C, s[:, 5:11])
@@ -415,14 +599,7 @@ def read_time_tag(path: str | os.PathLike) -> TimeTag:
     return TimeTag(float(time_s) + sec - GPS_EPOCH_MINUS_UNIX_EPOCH_S, int(tick_f), rec[:, 0], rec[:, 1])
 
 
-def _line_end_offsets(lines: _Lines) -> np.ndarray:
-    """Byte offset just after each data line in the file."""
-    nl = np.flatnonzero(np.frombuffer(lines.raw, np.uint8) == 10) + 1
-    ends = np.append(nl, len(lines.raw)) if len(nl) < lines.total else nl
-    return ends[lines.numbers - 1]
-
-
-def _imu_clock_to_gps(imu_s: np.ndarray, lines: _Lines, tag: TimeTag, report: dict) -> np.ndarray:
+def _imu_clock_to_gps(imu_s: np.ndarray, lines: _Table, tag: TimeTag, report: dict) -> np.ndarray:
     """GPS time of IMU clock readings, from when their lines reached the file (RTKLIB time tag).
 
     Each line's arrival is the first tag record whose file size covers the line's end; arrival
@@ -432,8 +609,8 @@ def _imu_clock_to_gps(imu_s: np.ndarray, lines: _Lines, tag: TimeTag, report: di
     If the tag does not describe this file, the rtklibexplorer converter's rule is used: first
     sample at file open, span stretched to the last tag tick.
     """
-    ends = _line_end_offsets(lines)
-    size, n_lf = len(lines.raw), lines.raw.count(b"\n") - lines.raw.count(b"\r\n")
+    ends = lines.ends
+    size, n_lf = lines.size, lines.lf_only
     final = int(tag.fpos[-1])
     if final == size + n_lf and n_lf:
         ends = ends + lines.numbers  # one CR lost per line up to and including this one
@@ -453,15 +630,6 @@ def _imu_clock_to_gps(imu_s: np.ndarray, lines: _Lines, tag: TimeTag, report: di
     return tag.gpst_start + offset + resid.min() + scale * (imu_s - imu_s[0])
 
 
-def _raw_imu_lines(lines: _Lines) -> None:
-    """The logger starts and may stop mid-line: drop the first line, and the last one if unterminated."""
-    lines.take(slice(1, None), "partial")
-    if not lines.raw.endswith(b"\n") and lines.numbers.size and lines.numbers[-1] == lines.total:
-        lines.take(slice(0, -1), "partial")
-    if not lines.lines:
-        raise InputError("no complete IMU lines", lines.path)
-
-
 def read_rtklibexplorer_imu(path: str | os.PathLike, tag_path: str | os.PathLike | None = None
                             ) -> tuple[Group, dict]:
     """rtklibexplorer IMU CSV → imu group (IMU frame, rates integrated to increments).
@@ -471,11 +639,11 @@ def read_rtklibexplorer_imu(path: str | os.PathLike, tag_path: str | os.PathLike
     since 1970, acc [g], gyro [rad/s], 4 unused). Increments are trapezoidal between consecutive
     samples; the first sample has none and is dropped (counted as ``no_increment``).
     """
-    lines = _load_lines(path)
-    ncols = len(lines.lines[min(1, len(lines.lines) - 1)].split(","))
-    if ncols == 7:
-        _raw_imu_lines(lines)
-    d = _table(lines, (7, 11), sep=",")
+    def layout_of(first: list[str], header: list[str]) -> _Layout:  # the raw log (7 columns) is cut at both ends
+        return _Layout((7, 11), ",", partial_ends=len(first[min(1, len(first) - 1)].split(",")) == 7)
+
+    lines = _read_table(path, layout_of, need_ends=True)
+    d = lines.data
     report = _report(lines, "rtklibexplorer-imu")
     if d.shape[1] == 7:
         tag = read_time_tag(tag_path if tag_path is not None else os.fspath(path) + ".tag")
