@@ -10,6 +10,8 @@ Writes into the output folder:
 * ``receiver.obs`` / ``receiver.nav`` — the same receiver as RINEX 3.04 observation and mixed
   navigation files (``outputs.rinex``, default on): every system's observations, Keplerian
   ephemerides (GPS, Galileo, BeiDou), GLONASS state vectors and the Klobuchar parameters;
+* ``kf_gins_imu.txt``, ``kf_gins_gnss.txt``, ``kf_gins_truth.nav`` — the IMU, the SPP fixes and the
+  truth in KF-GINS's text formats (``outputs.kf_gins``, default off);
 * ``trial.h5`` — the logs above converted by the same code path as ``insgnss convert``;
 * ``scenario.yaml`` — the scenario as run.
 
@@ -250,6 +252,20 @@ def write_adis(path: Path, sim: Simulation, sc: Scenario) -> None:
                            np.full(len(t), sc.imu.temperature_c), week=int(t[0] // 604800))
 
 
+def write_kf_gins(folder: Path, sim: Simulation, sc: Scenario) -> None:
+    """The IMU, the receiver's SPP fixes and the truth (at the reference rate) in KF-GINS text."""
+    from insgnss_cli.simulate import kf_gins_writer as kf
+
+    tr, s = sim.truth, sim.spp
+    kf.write_kf_gins_imu(folder / "kf_gins_imu.txt", tr.t, sim.dtheta_b, sim.dvel_b)
+    fix = has_fix(s["status"])
+    kf.write_kf_gins_gnss(folder / "kf_gins_gnss.txt", np.asarray(sim.gnss.epochs["t"])[fix], s["lat"][fix],
+                          s["lon"][fix], s["h"][fix], s["sigma_enu"][fix])
+    k = slice(None, None, max(1, round(sc.imu.rate_hz / sc.reference.rate_hz)))
+    kf.write_kf_gins_nav(folder / "kf_gins_truth.nav", tr.t[k], tr.lat[k], tr.lon[k], tr.h[k], tr.v_enu[k],
+                         tr.roll[k], tr.pitch[k], tr.heading[k])
+
+
 def write_truth(path: Path, sim: Simulation, sc: Scenario) -> None:
     tr, e = sim.truth, sim.imu_errors
     groups = {
@@ -296,6 +312,8 @@ def run_scenario(sc: Scenario, out_dir: Path, base_dir: Path = Path(".")) -> dic
         if sc.outputs.rinex:
             counts["receiver.obs"], counts["receiver.nav"] = write_rinex(tmp / "receiver.obs", tmp / "receiver.nav",
                                                                          sim, sc)
+        if sc.outputs.kf_gins:
+            write_kf_gins(tmp, sim, sc)
         if sc.outputs.trial:
             src = Sources(novatel=[tmp / "receiver.gps", tmp / "span.gps"],
                           adis=tmp / "imu.adis" if sc.outputs.adis else None)

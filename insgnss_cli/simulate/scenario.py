@@ -196,6 +196,9 @@ class OutputsCfg(_Strict):
     rawimusx: bool = False  # the same IMU as NovAtel RAWIMUSX (ADIS16488 type) in span.gps
     trial: bool = True  # convert the written logs into trial.h5 (the same code path as `convert`)
     rinex: bool = True  # receiver.obs / receiver.nav: the receiver's observations and ephemerides as RINEX 3.04
+    # kf_gins_imu.txt, kf_gins_gnss.txt (the receiver's SPP fixes), kf_gins_truth.nav (at reference.rate_hz):
+    # the KF-GINS text formats, for runs of KF-GINS itself and of `convert --imu-text/--gnss-text`
+    kf_gins: bool = False
 
 
 class Scenario(_Strict):
