@@ -23,7 +23,7 @@ def small_blocks(monkeypatch):
 
 def _imu_lines(n: int, seed: int = 0) -> tuple[np.ndarray, list[str]]:
     rng = np.random.default_rng(seed)
-    rows = np.column_stack((100000.0 + 0.005 * np.arange(n), rng.normal(0, 1e-4, (n, 3)), rng.normal(0, 1e-3, (n, 6))[:, :3]))
+    rows = np.column_stack((100000.0 + 0.005 * np.arange(n), rng.normal(0, 1e-4, (n, 3)), rng.normal(0, 1e-3, (n, 3))))
     return rows, [f"{r[0]:.3f} " + " ".join(repr(float(v)) for v in r[1:]) for r in rows]
 
 
