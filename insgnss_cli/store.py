@@ -32,10 +32,21 @@ def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
+_RECORDS: dict[tuple, dict] = {}  # input_record per (file identity, size, modification time), this process
+
+
 def input_record(path: Path) -> dict:
-    """Name, size and SHA-256 of an input file, for the trial's provenance attributes."""
+    """Name, size and SHA-256 of an input file, for the trial's provenance attributes.
+
+    Kept for the process while the file's identity, size and modification time stay the same:
+    ``process`` with text sources hashes its inputs for the cache key and ``convert`` again for
+    the provenance (an 88 MB IMU text: 0.2 s each)."""
     p = Path(path)
-    return {"name": p.name, "size": p.stat().st_size, "sha256": sha256_file(p)}
+    st = p.stat()
+    key = (os.fspath(p.resolve()), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+    if key not in _RECORDS:
+        _RECORDS[key] = {"name": p.name, "size": st.st_size, "sha256": sha256_file(p)}
+    return dict(_RECORDS[key])
 
 
 @contextmanager

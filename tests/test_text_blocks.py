@@ -124,3 +124,19 @@ def test_simulated_kf_gins_text_reads_back(kf_gins_run) -> None:
     k = slice(None, None, 20)  # 200 Hz IMU, 10 Hz reference
     np.testing.assert_allclose(ref["heading"], sim.truth.heading[k], atol=1e-9)
     np.testing.assert_allclose(ref["v_enu"], sim.truth.v_enu[k], atol=1e-6)
+
+
+def test_input_record_is_kept_only_while_the_file_is_unchanged(tmp_path) -> None:
+    import hashlib
+    import os
+
+    from insgnss_cli.store import input_record
+
+    path = tmp_path / "imu.txt"
+    path.write_bytes(b"1 0 0 0 0 0 0\n")
+    first = input_record(path)
+    assert first["sha256"] == hashlib.sha256(b"1 0 0 0 0 0 0\n").hexdigest() and input_record(path) == first
+    path.write_bytes(b"2 0 0 0 0 0 0\n")  # same size, new content and modification time
+    st = path.stat()
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+    assert input_record(path)["sha256"] == hashlib.sha256(b"2 0 0 0 0 0 0\n").hexdigest()
