@@ -195,6 +195,7 @@ def main() -> None:
 
     py = [sys.executable, "-m", "insgnss_cli"]
     env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # an installed package runs from .pyc files: no recompiling per command
     work = cache / "textdrive_runs"
     work.mkdir(exist_ok=True)
     imu_mb = (sim / "kf_gins_imu.txt").stat().st_size / 1e6

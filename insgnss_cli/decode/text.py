@@ -220,14 +220,13 @@ def _read_table(path: str | os.PathLike, layout_of: Callable[[list[str], list[st
             if need_ends:
                 tab.lf_only += nl - piece.count(b"\r\n")
             last = piece[-1:]
-            body = piece
+            body, body_lines = piece, n_lines
             if layout.partial_ends and not head and last != b"\n":  # the logger stopped mid-line
                 tail = piece[piece.rfind(b"\n") + 1:].strip()
                 if tail and not tail.startswith(_COMMENT_BYTES):
-                    body = piece[: piece.rfind(b"\n") + 1]
+                    body, body_lines = piece[: piece.rfind(b"\n") + 1], nl
                     tab.count("partial", 1)
-            d, num = _parse_block(tab, body, line0, body.count(b"\n") + (not body.endswith(b"\n") and bool(body)),
-                                  layout, allowed, translate, head)
+            d, num = _parse_block(tab, body, line0, body_lines, layout, allowed, translate, head)
             if len(d):
                 allowed = (d.shape[1],)
                 rows.add(d, int((rows.n + len(d)) / max(tab.size, 1) * file_size * 1.02) + 16)
@@ -380,7 +379,9 @@ def read_kf_gins_imu(path: str | os.PathLike, gps_week: int | None) -> tuple[Gro
     attrs = {"sensor": "unknown (KF-GINS text)", "rate_hz": _rate_hz(t), "source": "kf-gins-imu-text",
              "axes": "body: x right, y forward, z up (mapped from KF-GINS forward-right-down)",
              "source_frame": "FRD"}
-    imu = make_group("imu", attrs, t=t, dtheta=d[:, 1:4] @ C_FRD_TO_RFU.T, dvel=d[:, 4:7] @ C_FRD_TO_RFU.T)
+    # einsum, not @: on these N×3 column slices it is ~10× faster, and exact (entries 0, ±1)
+    imu = make_group("imu", attrs, t=t, dtheta=np.einsum("ij,nj->ni", C_FRD_TO_RFU, d[:, 1:4]),
+                     dvel=np.einsum("ij,nj->ni", C_FRD_TO_RFU, d[:, 4:7]))
     return imu, report
 
 
