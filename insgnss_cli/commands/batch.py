@@ -20,7 +20,6 @@ After a successful run, ``output.dir/run_hash.txt`` holds :func:`run_hash` of th
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import multiprocessing
@@ -42,7 +41,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from insgnss_cli import __version__, threads
 from insgnss_cli.config import Config, TextSource, apply_overrides, resolve_paths
 from insgnss_cli.errors import InputError
-from insgnss_cli.store import sha256_file
+from insgnss_cli.store import input_record
 from insgnss_cli.yamlio import parse_model
 
 RUN_HASH_FILE = "run_hash.txt"
@@ -105,19 +104,14 @@ def input_files(cfg: Config) -> list[Path]:
     return trial_files(cfg) + ([Path(ref_file)] if ref_file is not None else [])
 
 
-@functools.lru_cache(maxsize=256)
-def _sha256(path: str, mtime_ns: int, size: int) -> str:
-    return sha256_file(Path(path))
-
-
 def file_hashes(files: list[Path]) -> list[str]:
-    """SHA-256 of each file (remembered while its size and mtime stay); a missing file is an InputError."""
+    """SHA-256 of each file (:func:`store.input_record`: remembered while the file stays the same, so
+    a run hashes each input once); a missing file is an InputError."""
     out = []
     for p in files:
         if not p.is_file():
             raise InputError("no such file", str(p))
-        st = p.stat()
-        out.append(_sha256(str(p.resolve()), st.st_mtime_ns, st.st_size))
+        out.append(input_record(p)["sha256"])
     return out
 
 

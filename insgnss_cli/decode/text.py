@@ -53,10 +53,13 @@ REFERENCE_FORMATS = ("kf-gins-nav", "rtklib-pos")
 # ---------------------------------------------------------------------------------------------
 # Reading numeric tables, in blocks of a few MB split at line ends
 #
-# Each block goes to numpy's C reader (np.loadtxt on the block's bytes, about 6× faster than on a
-# list of Python lines) when it has no comment character; the row count must then equal the
-# block's line count (no blank line skipped). A block with comments, blank lines or a line the C
-# reader refuses is read line by line (the exact line numbers, counts and the one-line error).
+# Each block goes straight to numpy's C reader (np.loadtxt on the block's bytes: no Python string
+# per line, 120-190 MB/s on one core where splitting, stripping and listing the lines first ran
+# at ~20 MB/s) when it has no comment character; the row count must then equal the block's line
+# count (no blank line skipped) and the column count the table's. A block with comments, blank
+# lines or a line the C reader refuses is read line by line: the same counts, line numbers and
+# one-line errors as a whole-file read. Memory: the float table (filled in place, sized from the
+# file size) plus one block.
 
 CHUNK_BYTES = 2 << 20  # block size: numpy's per-call costs are paid off at ~0.5 MB; memory grows with it
 COMMENTS = ("#", "%")
