@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import shared_file
 
 from insgnss_cli.decode import text
 from insgnss_cli.errors import InputError
@@ -85,6 +86,25 @@ def test_rtklib_pos_calendar_times_across_blocks(tmp_path, small_blocks) -> None
     pos, _, report = text.read_rtklib_pos(path)
     assert len(pos) == 120 and report["duplicates"] == 0
     np.testing.assert_allclose(np.diff(pos["t"]), 0.25, atol=1e-6)
+
+
+@pytest.mark.parametrize("name, fmt", [("drive_0708/imu_1934.csv", "rtklibexplorer"),
+                                       ("walk_0827/imu_1730_sf.csv", "rtklibexplorer"),
+                                       ("drive_0708/gnss_1934_sf.pos", "rtklib-pos")])
+def test_real_logs_read_the_same_in_small_blocks(monkeypatch, name, fmt) -> None:
+    """The logger's raw CSV (cut first/last lines, time tag by byte offset) and an RTKLIB .pos:
+    4 kB blocks give the very groups and report of one 2 MB block."""
+    path = shared_file(f"rtklibexplorer-gnss-imu/{name}")
+    read = text.read_imu_text if fmt == "rtklibexplorer" else text.read_gnss_text
+    whole, report = read(path, fmt)
+    monkeypatch.setattr(text, "CHUNK_BYTES", 4096)
+    blocks, report_blocks = read(path, fmt)
+    assert report_blocks == report and path.stat().st_size > 10 * 4096
+    a, b = ({"imu": whole}, {"imu": blocks}) if fmt == "rtklibexplorer" else (whole, blocks)
+    for g in a:
+        assert a[g].attrs == b[g].attrs
+        for col, values in a[g].columns.items():
+            np.testing.assert_array_equal(b[g][col], values)
 
 
 # ---------------------------------------------------------------------------------------------
