@@ -10,8 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from insgnss_cli.decode.imu_types import imu_type_from_name
-from insgnss_cli.decode.novatel import NovatelDecoder
 from insgnss_cli.decode.screen import screen_observations
 from insgnss_cli.errors import InputError
 from insgnss_cli.schema import Group
@@ -109,7 +107,10 @@ def decode_sources(src: Sources, progress=None) -> ConvertResult:
     groups: dict[str, Group] = {}
     kinds = {Path(p): sniff(Path(p)) for p in src.novatel}
     native = [p for p, k in kinds.items() if k == "novatel"]
-    if native:
+    if native:  # the NovAtel decoder (and its layouts, LNAV subframes) only for NovAtel logs
+        from insgnss_cli.decode.imu_types import imu_type_from_name
+        from insgnss_cli.decode.novatel import NovatelDecoder
+
         override = imu_type_from_name(src.imu_type) if src.imu_type else None
         dec = NovatelDecoder(override)
         for p in native:
