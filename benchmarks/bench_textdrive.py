@@ -35,6 +35,7 @@ from insgnss_cli import GPS_WEEK_S
 REPEAT = int(os.environ.get("INSGNSS_BENCH_REPEAT", "3"))
 ISSUE_KF_GINS_S = 13.3  # the issue's KF-GINS time on the same kind of drive when no executable is given
 LEVER_RFU_M = [0.0, 0.4, 1.3]  # antenna in the body frame (x right, y forward, z up)
+TIME = "/usr/bin/time"  # GNU time: a command's own CPU seconds and maximum resident set
 
 
 def drive(cache: Path) -> Path:
@@ -143,9 +144,11 @@ def reader_rates(files: dict[str, tuple[Path, str, str]], week: int) -> None:
 def timed(cmd: list[str], env: dict | None = None, cwd: Path | None = None) -> tuple[float, float, float]:
     """(wall s, CPU s, peak RSS MB) of one command, via /usr/bin/time (the child's own CPU time and
     maximum resident set: on a shared machine CPU seconds vary less than wall seconds)."""
+    if not Path(TIME).exists():  # not getrusage here: Linux carries a parent's peak over into its children
+        raise SystemExit(f"bench_textdrive needs {TIME} for the commands' peak memory (apt-get install time)")
     with tempfile.NamedTemporaryFile("r", suffix=".time") as out:
         t = time.perf_counter()
-        res = subprocess.run(["/usr/bin/time", "-f", "%U %S %M", "-o", out.name, *cmd], capture_output=True, text=True,
+        res = subprocess.run([TIME, "-f", "%U %S %M", "-o", out.name, *cmd], capture_output=True, text=True,
                              env=env, cwd=cwd)
         wall = time.perf_counter() - t
         if res.returncode != 0:

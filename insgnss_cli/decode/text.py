@@ -54,8 +54,8 @@ REFERENCE_FORMATS = ("kf-gins-nav", "rtklib-pos")
 # Reading numeric tables, in blocks of a few MB split at line ends
 #
 # Each block goes straight to numpy's C reader (np.loadtxt on the block's bytes: no Python string
-# per line, 120-190 MB/s on one core where splitting, stripping and listing the lines first ran
-# at ~20 MB/s) when it has no comment character; the row count must then equal the block's line
+# per line; 130-220 MB/s on one core, where splitting, stripping and listing the whole file's lines
+# first ran at ~95 MB/s and held ~5× the file size) when it has no comment character; the row count must then equal the block's line
 # count (no blank line skipped) and the column count the table's. A block with comments, blank
 # lines or a line the C reader refuses is read line by line: the same counts, line numbers and
 # one-line errors as a whole-file read. Memory: the float table (filled in place, sized from the
