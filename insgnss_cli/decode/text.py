@@ -54,12 +54,12 @@ REFERENCE_FORMATS = ("kf-gins-nav", "rtklib-pos")
 # Reading numeric tables, in blocks of a few MB split at line ends
 #
 # Each block goes straight to numpy's C reader (np.loadtxt on the block's bytes: no Python string
-# per line; 130-220 MB/s on one core, where splitting, stripping and listing the whole file's lines
-# first ran at ~95 MB/s and held ~5× the file size) when it has no comment character; the row count must then equal the block's line
-# count (no blank line skipped) and the column count the table's. A block with comments, blank
-# lines or a line the C reader refuses is read line by line: the same counts, line numbers and
-# one-line errors as a whole-file read. Memory: the float table (filled in place, sized from the
-# file size) plus one block.
+# per line; 130-220 MB/s on one core, where splitting, stripping and listing the whole file's
+# lines first ran at ~95 MB/s and held ~5× the file size) when it has no comment character; the
+# row count must then equal the block's line count (no blank line skipped) and the column count
+# the table's. A block with comments, blank lines or a line the C reader refuses is read line by
+# line: the same counts, line numbers and one-line errors as a whole-file read. Memory: the float
+# table (filled in place, sized from the file size) plus one block.
 
 CHUNK_BYTES = 2 << 20  # block size: numpy's per-call costs are paid off at ~0.5 MB; memory grows with it
 COMMENTS = ("#", "%")
@@ -110,7 +110,6 @@ class _Table:
     path: str
     data: np.ndarray
     numbers: np.ndarray
-    header: list[str]  # comment lines
     first: list[str]  # the first data lines (stripped), as the format saw them
     total: int  # lines in the file
     size: int  # bytes in the file
@@ -208,7 +207,7 @@ def _read_table(path: str | os.PathLike, layout_of: Callable[[list[str], list[st
         first, comments, first_cut = _first_data_lines(f, where)
         layout = layout_of(first, comments) if first else _Layout((0,))
         file_size = os.fstat(f.fileno()).st_size
-        tab = _Table(where, np.zeros((0, 0)), np.zeros(0, np.int64), [], first, 0, 0, 0)
+        tab = _Table(where, np.zeros((0, 0)), np.zeros(0, np.int64), first, 0, 0, 0)
         rows, numbers, ends = _Rows(), [], []
         allowed, line0, last = layout.ncols, 1, b"\n"
         translate = bytes.maketrans(layout.as_space, b" " * len(layout.as_space)) if layout.as_space else None
@@ -241,7 +240,7 @@ def _read_table(path: str | os.PathLike, layout_of: Callable[[list[str], list[st
             line0 += n_lines
     tab.total = line0 - 1
     if rows.n == 0:
-        if not tab.header and tab.skipped.get("blank", 0) == tab.total:
+        if not tab.skipped.get("comment") and tab.skipped.get("blank", 0) == tab.total:
             raise InputError("empty file", where)
         if tab.skipped.get("partial"):
             raise InputError("no complete data lines (the first and an unterminated last line are cut)", where)
@@ -275,7 +274,7 @@ def _parse_block(tab: _Table, piece: bytes, line0: int, n_lines: int, layout: _L
 
 def _parse_lines(tab: _Table, piece: bytes, line0: int, layout: _Layout, allowed: tuple[int, ...],
                  translate: bytes | None, head: bool) -> tuple[np.ndarray, np.ndarray]:
-    """One block line by line: comments go to the header, blank lines are counted, the rest parsed."""
+    """One block line by line: comment and blank lines are counted, the rest parsed."""
     text = piece.decode("latin-1").split("\n")  # latin-1: one char per byte, offsets stay aligned
     if text and text[-1] == "":
         text.pop()
@@ -285,7 +284,6 @@ def _parse_lines(tab: _Table, piece: bytes, line0: int, layout: _Layout, allowed
         if not s:
             tab.count("blank", 1)
         elif s.startswith(COMMENTS):
-            tab.header.append(s)
             tab.count("comment", 1)
         else:
             data.append(s)
