@@ -9,7 +9,10 @@ The drive is the process benchmark's city loop (bench_process.LAP) simulated onc
 * ``convert`` (IMU + GNSS text, no reference): wall and peak memory;
 * ``process`` (EKF LC 27 states, forward only, plots off, one core) on the converted trial;
 * ``process`` straight from the text sources in the config (fresh cache each run);
-* KF-GINS on the same two files (set ``KF_GINS`` to its executable; else the issue's 13.3 s).
+* KF-GINS on the same two files (set ``KF_GINS`` to its executable; else the issue's 13.3 s). It
+  builds from github.com/i2Nav-WHU/KF-GINS with its bundled Eigen 3.3.9, yaml-cpp and abseil:
+  ``cmake -B build -DCMAKE_BUILD_TYPE=Release && make -C build KF-GINS`` → ``bin/KF-GINS``; its
+  initial state is the truth 1 s into the drive, the same static start insgnss aligns on.
 
 Whole commands are timed (interpreter start-up and imports included); peak memory is the
 command's maximum resident set (``/usr/bin/time``). Each figure is the best of ``INSGNSS_BENCH_REPEAT`` (3).
