@@ -12,7 +12,8 @@ The drive is the process benchmark's city loop (bench_process.LAP) simulated onc
 * KF-GINS on the same two files (set ``KF_GINS`` to its executable; else the issue's 13.3 s). It
   builds from github.com/i2Nav-WHU/KF-GINS with its bundled Eigen 3.3.9, yaml-cpp and abseil:
   ``cmake -B build -DCMAKE_BUILD_TYPE=Release && make -C build KF-GINS`` → ``bin/KF-GINS``; its
-  initial state is the truth 1 s into the drive, the same static start insgnss aligns on.
+  initial position, velocity and attitude are the truth 1 s into the static start (insgnss levels
+  on that start itself, with the heading given: the 7-column GNSS text has no velocity).
 
 Whole commands are timed (interpreter start-up and imports included); peak memory is the
 command's maximum resident set (``/usr/bin/time``). Each figure is the best of ``INSGNSS_BENCH_REPEAT`` (3).
