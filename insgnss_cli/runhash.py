@@ -5,7 +5,6 @@ the insgnss version. ``process`` writes it into ``output.dir/run_hash.txt``; ``c
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 from pathlib import Path
@@ -13,7 +12,7 @@ from pathlib import Path
 from insgnss_cli import __version__
 from insgnss_cli.config import Config, TextSource
 from insgnss_cli.errors import InputError
-from insgnss_cli.store import sha256_file
+from insgnss_cli.store import input_record
 
 RUN_HASH_FILE = "run_hash.txt"
 
@@ -34,19 +33,14 @@ def input_files(cfg: Config) -> list[Path]:
     return trial_files(cfg) + ([Path(ref_file)] if ref_file is not None else [])
 
 
-@functools.lru_cache(maxsize=256)
-def _sha256(path: str, mtime_ns: int, size: int) -> str:
-    return sha256_file(Path(path))
-
-
 def file_hashes(files: list[Path]) -> list[str]:
-    """SHA-256 of each file (remembered while its size and mtime stay); a missing file is an InputError."""
+    """SHA-256 of each file (:func:`store.input_record`: remembered while the file stays the same, so
+    a run hashes each input once); a missing file is an InputError."""
     out = []
     for p in files:
         if not p.is_file():
             raise InputError("no such file", str(p))
-        st = p.stat()
-        out.append(_sha256(str(p.resolve()), st.st_mtime_ns, st.st_size))
+        out.append(input_record(p)["sha256"])
     return out
 
 
