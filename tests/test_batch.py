@@ -294,8 +294,10 @@ def test_sweep_table_best_and_failures():
     assert table["best"]["column"] == "α=0.1" and table["best"]["alpha"] == 0.1  # ...the smallest heading wins
     assert table["rows"] == list(table["metrics"]) == list(sweep.TABLE_5_5)
     assert table["errors"] == {"α=0.25": "it broke"}
-    assert markdown.splitlines()[0] == "| Metric | α=1 | α=0.5 | α=0.25 | α=0.1 |"
-    assert [line.split("|")[1].strip() for line in markdown.splitlines()[2:9]] == [
+    lines = markdown.splitlines()
+    assert lines[0].startswith("Forward (filter) solution")
+    lines = lines[lines.index("| Metric | α=1 | α=0.5 | α=0.25 | α=0.1 |"):]
+    assert [line.split("|")[1].strip() for line in lines[2:9]] == [
         "East position RMS (m)", "North position RMS (m)", "East velocity RMS (m/s)", "North velocity RMS (m/s)",
         "Roll RMS (deg)", "Pitch RMS (deg)", "Heading RMS (deg)"]
     assert "Best: **α=0.1**" in markdown and "- α=0.25: it broke" in markdown

@@ -226,3 +226,27 @@ def test_config_doc_has_one_section_per_key():
     heads = [ln for ln in (ROOT / "docs" / "config.md").read_text().splitlines() if ln.startswith("## ")]
     assert len(heads) == len(set(heads))
     assert sum(h == "## `reference`" for h in heads) == 1 and sum("`reference`" in h for h in heads) == 2
+
+
+# 10 ----------------------------------------------------------------- small texts
+def test_sweep_says_forward_and_does_not_crown_a_noise_level_winner():
+    from insgnss_cli.commands import batch, sweep
+
+    def rep(north):
+        return {"rms": {"position_enu_m": [0.3, north, 0.0], "velocity_enu_m_s": [0.1, 0.1, 0.0],
+                        "attitude_deg": [0.1, 0.2, 0.3]}}
+
+    points = sweep.grid([1.0, 0.5], [2.0], [0.0])
+    close = [batch.Outcome("α=1", rep(0.4), None, 1.0), batch.Outcome("α=0.5", rep(0.4006), None, 1.0)]
+    markdown, table = sweep.sweep_table(points, close)
+    assert markdown.startswith("Forward (filter) solution") and table["solution"] == "forward"
+    assert "no α is clearly better" in markdown and table["best"]["distinct"] is False
+    apart = [batch.Outcome("α=1", rep(0.4), None, 1.0), batch.Outcome("α=0.5", rep(0.45), None, 1.0)]
+    markdown, table = sweep.sweep_table(points, apart)
+    assert "no α is clearly better" not in markdown and table["best"]["distinct"] is True
+
+
+def test_help_names_every_reader():
+    res = cli("--help")
+    assert res.exit_code == 0 and all(w in res.output for w in ("u-blox", "RINEX", "NovAtel", "RTCM"))
+

@@ -133,6 +133,26 @@ def _select_rows(markdown: str, table: dict, keys: tuple[str, ...]) -> tuple[str
     return "\n".join([*lines[:2], *body]) + "\n", {**table, "rows": list(keys), "metrics": metrics}
 
 
+# a lead of the best point below max(this, 1 % of its horizontal RMS) is not a distinct best: an RMS over
+# one drive varies by about that much with the noise realisation (several hundred correlated epochs)
+NOISE_FLOOR_M = 1e-3
+
+
+def best_margin(table: dict, best: str | None) -> tuple[float, float] | None:
+    """(the best point's horizontal-RMS lead over the next point, the smallest lead that counts), m;
+    None with fewer than two scored points."""
+    if best is None:
+        return None
+    m = table["metrics"]
+    hor = {c: math.hypot(e, n) for c in table["columns"]
+           if (e := m["rms.position_enu_m.east"]["values"][c]) is not None
+           and (n := m["rms.position_enu_m.north"]["values"][c]) is not None}
+    others = [v for c, v in hor.items() if c != best]
+    if best not in hor or not others:
+        return None
+    return max(0.0, min(others) - hor[best]), max(NOISE_FLOOR_M, 0.01 * hor[best])
+
+
 def sweep_table(points: list[Point], outcomes: list[Outcome]) -> tuple[str, dict]:
     """Table 5.5 markdown and JSON of a sweep: values, parameters, errors and the best point."""
     reports = {o.name: o.report or {} for o in outcomes}
@@ -146,9 +166,18 @@ def sweep_table(points: list[Point], outcomes: list[Outcome]) -> tuple[str, dict
         "errors": errors,
         "criterion": CRITERION,
         "best": None if best is None else {"column": best, **by_name[best].as_dict()},
+        "solution": "forward",
     })  # fmt: skip
+    margin = best_margin(table, best)
+    if margin is not None:
+        table["best"]["margin_m"], table["best"]["distinct"] = margin[0], margin[0] >= margin[1]
     verdict = f"Best: **{best}** — criterion: {CRITERION}." if best else "Best: none (no point ran)."
-    lines = [markdown.rstrip(), "", verdict]
+    if margin is not None and margin[0] < margin[1]:
+        verdict += (f" Its horizontal RMS is only {margin[0] * 1e3:.2f} mm below the next point's, less than "
+                    f"{margin[1] * 1e3:.1f} mm (1 % of the RMS, {NOISE_FLOOR_M * 1e3:g} mm at least): a difference "
+                    "another noise realisation of the same drive could reverse, so no α is clearly better here.")
+    lines = ["Forward (filter) solution of every point; each run's report.json has its smoothed figures too.", "",
+             markdown.rstrip(), "", verdict]
     lines += ["", "Failed:", *(f"- {name}: {err}" for name, err in errors.items())] if errors else []
     return "\n".join(lines) + "\n", table
 
