@@ -203,6 +203,19 @@ def test_nees_with_full_covariance_equals_whitened_norm():
     assert np.isnan(metrics.nees(err, cov)[0]) and np.isfinite(metrics.nees(err, cov)[1:]).all()
 
 
+def test_nees_singular_covariance_is_nan_and_the_rest_exact():
+    """A block with a zero row (known exactly) has no NEES: NaN there, the other epochs unchanged."""
+    n = 50
+    A = RNG.normal(size=(n, 3, 3))
+    cov = A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(3)
+    z = RNG.normal(size=(n, 3))
+    err = np.einsum("nij,nj->ni", np.linalg.cholesky(cov), z)
+    cov[7, 2, :] = cov[7, :, 2] = 0.0
+    out = metrics.nees(err, cov)
+    assert np.isnan(out[7])
+    np.testing.assert_allclose(np.delete(out, 7), np.delete(np.sum(z * z, axis=1), 7), rtol=1e-8)
+
+
 def test_nees_summary_blocks_and_missing_attitude():
     t = T0 + np.arange(100.0)
     s = np.ones((100, 3))

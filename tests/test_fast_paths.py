@@ -71,7 +71,7 @@ def test_triangular_solve_equals_the_general_solve():
                                rtol=0, atol=1e-12)
 
 
-def test_spd_solve_equals_lu_and_falls_back_on_indefinite_matrices():
+def test_spd_solve_equals_lu_on_positive_definite_matrices():
     from insgnss_cli.estimation.ekf import spd_solve
 
     rng = np.random.default_rng(8)
@@ -81,6 +81,29 @@ def test_spd_solve_equals_lu_and_falls_back_on_indefinite_matrices():
         B = rng.normal(size=(m, 7))
         np.testing.assert_allclose(spd_solve(A, B), np.linalg.solve(A, B), rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(spd_solve(A, B[:, 0]), np.linalg.solve(A, B[:, 0]), rtol=1e-10, atol=1e-12)
-    indefinite = np.diag([2.0, -1.0, 3.0])
-    b = np.array([1.0, 2.0, 3.0])
-    np.testing.assert_array_equal(spd_solve(indefinite, b), np.linalg.solve(indefinite, b))
+
+
+def test_spd_solve_known_constants_and_rank_deficient_covariances():
+    """A zero row/column (a state known exactly) is dropped: the other rows are the solve without it,
+    its row is zero. A rank-deficient covariance with B in its range gives a solution of A X = B
+    (the minimum-norm one of the unit-diagonal scaling); an indefinite one a finite answer."""
+    from insgnss_cli.estimation.ekf import spd_solve
+
+    rng = np.random.default_rng(9)
+    m = 15
+    A = rng.normal(size=(m, m))
+    A = A @ A.T + m * np.eye(m)
+    A = A * np.logspace(-6, 2, m)[:, None] * np.logspace(-6, 2, m)[None, :]  # mixed units
+    frozen = np.array([3, 4, 11])
+    A[frozen, :] = A[:, frozen] = 0.0
+    B = rng.normal(size=(m, 4))
+    live = np.setdiff1d(np.arange(m), frozen)
+    X = spd_solve(A, B)
+    np.testing.assert_array_equal(X[frozen], 0.0)
+    np.testing.assert_allclose(X[live], np.linalg.solve(A[np.ix_(live, live)], B[live]), rtol=1e-9)
+    V = rng.normal(size=(m, 9)) * np.logspace(-4, 1, m)[:, None]
+    A2 = V @ V.T  # rank 9 of 15
+    B2 = A2 @ rng.normal(size=(m, 3))
+    X2 = spd_solve(A2, B2)
+    np.testing.assert_allclose(A2 @ X2, B2, rtol=0, atol=1e-9 * np.abs(B2).max())
+    assert np.isfinite(spd_solve(np.diag([2.0, -1.0, 3.0]), np.array([1.0, 2.0, 3.0]))).all()

@@ -112,16 +112,49 @@ def _cholesky_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
     return _solve_lower(L, _solve_lower(L, B), True), True
 
 
+PINV_RCOND = 1e-12  # eigenvalues of the unit-diagonal covariance below this × the largest count as zero
+
+
 def spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """A⁻¹ B for a symmetric positive-definite A (covariances: the smoother's gains and consider
-    split) by a compiled Cholesky solve; numpy's LU solve when A is not numerically positive
-    definite. B (m,) or (m, k)."""
+    """A⁻¹ B for a symmetric positive semi-definite A (a covariance: the smoother's gains, the
+    consider split) by a compiled Cholesky solve. B (m,) or (m, k).
+
+    A singular or near-singular A has a defined answer, the minimum-norm solution A⁺ B
+    (:func:`psd_pinv_solve`): a zero prior σ with no process noise makes a state a known constant
+    with a zero row and column in P, and the RTS gain C (P⁻)⁺ is the one of the smoother without
+    that state (its gain columns are zero; range(Cᵀ) ⊆ range(P⁻) since C = P⁺Φᵀ and
+    P⁻ = ΦP⁺Φᵀ + Q; Särkkä 2013 §8.1 with the pseudo-inverse)."""
     A = np.ascontiguousarray(A, dtype=np.float64)
     B2 = np.ascontiguousarray(np.reshape(B, (A.shape[0], -1)), dtype=np.float64)
     X, ok = _cholesky_solve(A, B2)
     if not ok:
-        return np.linalg.solve(A, B)
+        X = psd_pinv_solve(A, B2)
     return X.reshape(np.shape(B))
+
+
+def psd_pinv_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A⁺ B for a symmetric positive semi-definite A (m, m) and B (m, k).
+
+    States with zero variance (known constants) are dropped: their rows of the result are zero.
+    The rest is scaled to unit diagonal, D⁻½ A D⁻½ (so that m², rad² and (m/s²)² compare fairly),
+    and solved by Cholesky; when that still fails (states the data tie together, or rounding made
+    A slightly indefinite), by its eigen-decomposition with eigenvalues below
+    :data:`PINV_RCOND` × the largest taken as zero (the pseudo-inverse in the scaled metric)."""
+    X = np.zeros_like(B)
+    d = np.diagonal(A).copy()
+    live = np.flatnonzero(d > 0.0)
+    if not len(live):
+        return X
+    s = 1.0 / np.sqrt(d[live])
+    A_s = np.ascontiguousarray(A[np.ix_(live, live)] * s[:, None] * s[None, :])
+    B_s = np.ascontiguousarray(B[live] * s[:, None])
+    Y, ok = _cholesky_solve(A_s, B_s)
+    if not ok:
+        vals, vecs = np.linalg.eigh(0.5 * (A_s + A_s.T))
+        keep = vals > PINV_RCOND * max(vals.max(), 0.0)
+        Y = (vecs[:, keep] / vals[keep]) @ (vecs[:, keep].T @ B_s)
+    X[live] = Y * s[:, None]
+    return X
 
 
 def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,

@@ -12,8 +12,10 @@ rate), z̄ = Σ Wm z_i, S = Σ Wc (z_i − z̄)(z_i − z̄)ᵀ + R, Pxz = Σ Wc
 (eqs 3.35–3.40).
 
 Scaled UT (eqs 3.24–3.26): λ = α²(n + κ) − n, points 0, ±√(n + λ)·columns of chol(P);
-Wm0 = λ/(n + λ), Wc0 = Wm0 + 1 − α² + β, Wi = 1/(2(n + λ)). Cholesky failure is repaired by
-clipping the eigenvalues of P to a small positive floor (counted in the report).
+Wm0 = λ/(n + λ), Wc0 = Wm0 + 1 − α² + β, Wi = 1/(2(n + λ)). States with zero variance (a zero
+prior σ and no process noise: known constants) get no spread; any other Cholesky failure is
+repaired by clipping the eigenvalues of the unit-diagonal P to a small positive floor (counted in
+the report).
 
 Attitude reach: a sigma point's attitude error is a rotation vector, applied as a rotation. The
 spread √(n + λ)·σ = α√n·σ grows with the state count (27 states, α = 0.5: 2.6σ), so a large
@@ -97,10 +99,7 @@ class SigmaPoints:
         try:
             L = np.linalg.cholesky(A)
         except np.linalg.LinAlgError:
-            self.repairs += 1
-            vals, vecs = np.linalg.eigh(A)
-            vals = np.maximum(vals, 1e-12 * max(vals.max(), 1e-30))
-            L = vecs * np.sqrt(vals)
+            L = self._factor_singular(A)
         if self.att is not None:
             reach = float(np.sqrt((L[self.att] ** 2).sum(axis=0)).max())  # largest |ψ_i| of the points
             if reach > ATT_REACH_MAX:  # scaled UT with α' = s·α: √(n + λ') = s·√(n + λ) (eqs 3.24–3.26)
@@ -111,6 +110,28 @@ class SigmaPoints:
         X = np.empty((2 * n + 1, n))  # eq. 3.24: 0, then the columns of L, then their negatives
         X[0], X[1 : n + 1], X[n + 1 :] = 0.0, L.T, -L.T
         return X
+
+    def _factor_singular(self, A: np.ndarray) -> np.ndarray:
+        """L with L Lᵀ = A for a positive semi-definite A that Cholesky refused. States with zero
+        variance are known constants (zero prior σ, no process noise): their rows of L are zero, so
+        no sigma point moves them (exact, not a repair). The rest is factored by Cholesky, or, when
+        that fails too, its eigenvalues — of the unit-diagonal scaling, so that units do not decide
+        what is small — are clipped to a floor of 1e-12 × the largest (a repair, counted)."""
+        n = A.shape[0]
+        L = np.zeros((n, n))
+        live = np.flatnonzero(np.diagonal(A) > 0.0)
+        if not len(live):
+            return L
+        A_l = A[np.ix_(live, live)]
+        try:
+            L[np.ix_(live, live)] = np.linalg.cholesky(A_l)
+        except np.linalg.LinAlgError:
+            self.repairs += 1
+            s = np.sqrt(np.diagonal(A_l))
+            vals, vecs = np.linalg.eigh(A_l / s[:, None] / s[None, :])
+            vals = np.maximum(vals, 1e-12 * max(vals.max(), 1e-30))
+            L[np.ix_(live, live)] = s[:, None] * (vecs * np.sqrt(vals))
+        return L
 
     def mean_cov(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         mean = self.w.wm @ e

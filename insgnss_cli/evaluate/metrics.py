@@ -319,7 +319,7 @@ NEES_CHUNK = 65536  # epochs per linear solve in :func:`nees`
 def nees(err: np.ndarray, cov: np.ndarray) -> np.ndarray:
     """Normalized estimation error squared ``e_k^T P_k^-1 e_k`` per epoch; err (N, k), cov (N, k, k).
 
-    Epochs with a non-finite error or covariance give NaN.
+    Epochs with a non-finite error or a singular covariance (a block known exactly) give NaN.
     """
     err = np.asarray(err, dtype=float)
     cov = np.asarray(cov, dtype=float)
@@ -328,9 +328,21 @@ def nees(err: np.ndarray, cov: np.ndarray) -> np.ndarray:
         e, c = err[a : a + NEES_CHUNK], cov[a : a + NEES_CHUNK]
         ok = np.isfinite(e).all(axis=1) & np.isfinite(c).all(axis=(1, 2))
         if ok.any():
-            x = np.linalg.solve(c[ok], e[ok][..., None])[..., 0]
-            out[a : a + NEES_CHUNK][ok] = np.sum(e[ok] * x, axis=1)
+            out[a : a + NEES_CHUNK][ok] = _quadratic_form_inv(c[ok], e[ok])
     return out
+
+
+def _quadratic_form_inv(cov: np.ndarray, err: np.ndarray) -> np.ndarray:
+    """eᵀ P⁻¹ e per row by one batched solve; when some P is singular, by the eigen-decomposition
+    of every P, NaN where its smallest eigenvalue is ≤ 1e-12 × the largest (undefined there)."""
+    try:
+        return np.sum(err * np.linalg.solve(cov, err[..., None])[..., 0], axis=1)
+    except np.linalg.LinAlgError:
+        vals, vecs = np.linalg.eigh(0.5 * (cov + np.swapaxes(cov, 1, 2)))
+        proj = np.einsum("nij,ni->nj", vecs, err)
+        regular = vals[:, 0] > 1e-12 * np.abs(vals[:, -1])
+        q = np.sum(proj**2 / np.where(regular[:, None], vals, 1.0), axis=1)
+        return np.where(regular, q, np.nan)
 
 
 def nees_from_sigma(err: np.ndarray, sigma: np.ndarray, corr: np.ndarray | None = None) -> np.ndarray:
