@@ -1,13 +1,15 @@
-"""Shared fixtures: the real logs under ../shared/data (tests skip with a reason when absent)."""
+"""Shared fixtures: the real logs under ../shared/data, or $INSGNSS_SHARED_DATA (a git worktree elsewhere);
+tests skip with a reason when absent."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_DATA = (ROOT / ".." / "shared" / "data").resolve()
+SHARED_DATA = Path(os.environ.get("INSGNSS_SHARED_DATA", ROOT / ".." / "shared" / "data")).resolve()
 
 
 def shared_file(rel: str) -> Path:

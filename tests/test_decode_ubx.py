@@ -160,6 +160,75 @@ def test_walk_ephemerides_give_consistent_pseudoranges(walk):
         assert np.abs(res[m]).max() < 40.0, code
 
 
+def test_walk_galileo_inav_matches_convbin_rinex(walk):
+    """Every Galileo I/NAV ephemeris that RTKLIB demo5's convbin wrote from the same log (its RINEX
+    3.04 nav, I/NAV records only, in tests/data) is decoded here with the same values: orbit, clock,
+    BGDs, SISA and the RINEX health word (word types 1-5, all field positions)."""
+    from pathlib import Path
+
+    from insgnss_cli.decode.rinex import read_rinex
+
+    _, g, _ = walk
+    ours = g["gnss/ephemeris"].columns
+    ref = read_rinex(Path(__file__).parent / "data" / "walk_0827_convbin_galileo_inav.rnx")[0]["gnss/ephemeris"].columns
+    assert len(ref["prn"]) == 5
+    for k in range(len(ref["prn"])):
+        m = np.flatnonzero((ours["system"] == SYSTEMS["GALILEO"]) & (ours["prn"] == ref["prn"][k])
+                           & (ours["iode"] == ref["iode"][k]) & (ours["t_oe"] == ref["t_oe"][k]))
+        assert len(m) == 1, f"E{ref['prn'][k]:02d} iod {ref['iode'][k]}"
+        j = m[0]
+        assert ours["health"][j] == ref["health"][k]
+        for col in ("t_oc", "af0", "af1", "af2", "crs", "crc", "cus", "cuc", "cis", "cic", "delta_n", "m0", "e",
+                    "sqrt_a", "omega0", "i0", "omega", "omega_dot", "idot", "tgd", "tgd2", "ura_m"):
+            assert ours[col][j] == pytest.approx(ref[col][k], rel=1e-11, abs=1e-20), col
+
+
+# Galileo OS SIS ICD v2.0 Table 44ff: I/NAV word types 1-5, (field, bits) in transmission order
+INAV_WORDS = {
+    1: (("type", 6), ("iod", 10), ("toe", 14), ("m0", 32), ("e", 32), ("sqrt_a", 32), ("reserved", 2)),
+    2: (("type", 6), ("iod", 10), ("omega0", 32), ("i0", 32), ("omega", 32), ("idot", 14), ("reserved", 2)),
+    3: (("type", 6), ("iod", 10), ("omega_dot", 24), ("delta_n", 16), ("cuc", 16), ("cus", 16), ("crc", 16),
+        ("crs", 16), ("sisa", 8)),
+    4: (("type", 6), ("iod", 10), ("svid", 6), ("cic", 16), ("cis", 16), ("toc", 14), ("af0", 31), ("af1", 21),
+        ("af2", 6), ("spare", 2)),
+    5: (("type", 6), ("ai0", 11), ("ai1", 11), ("ai2", 14), ("region", 5), ("bgd_e1e5a", 10), ("bgd_e1e5b", 10),
+        ("e5b_hs", 2), ("e1b_hs", 2), ("e5b_dvs", 1), ("e1b_dvs", 1), ("wn", 12), ("tow", 20), ("spare", 23)),
+}
+
+
+def inav_word(wtype: int, **values: int) -> int:
+    """A 128-bit I/NAV word from the ICD field table (unset fields 0, all fields unsigned here)."""
+    word, used = 0, 0
+    for name, bits in INAV_WORDS[wtype]:
+        v = wtype if name == "type" else values.get(name, 0)
+        assert 0 <= v < 1 << bits, name
+        word = (word << bits) | v
+        used += bits
+    assert used == 128
+    return word
+
+
+@pytest.mark.parametrize("fields, health", [
+    ({}, 0), ({"e5b_hs": 1, "e1b_hs": 1}, 130), ({"e1b_dvs": 1}, 1), ({"e5b_dvs": 1}, 64), ({"e1b_hs": 2}, 4),
+    ({"e5b_hs": 3}, 384), ({"wn": 2048, "tow": 604799}, 0), ({"wn": 4095, "region": 31, "bgd_e1e5b": 1023}, 0),
+])
+def test_inav_word5_health_and_validity_bits_at_icd_positions(fields, health):
+    """RINEX health word (E1-B DVS bit 0, HS bits 1-2, E5b DVS bit 6, HS bits 7-8) from word type 5;
+    neighbouring fields (BGD, GST week ≥ 2048, TOW) never leak into it."""
+    words = {k: inav_word(k, iod=77, svid=14, toe=6800, toc=6800) for k in (1, 2, 3, 4)}
+    words[5] = inav_word(5, **fields)
+    row = navbits.decode_inav(words, 14, t_ref=1440436800.0)
+    assert row["health"] == health
+
+
+def test_walk_e14_inav_health_is_e1b_and_e5b_out_of_service(walk):
+    """E14 on the walk: word type 5 says E5b HS = 1 and E1-B HS = 1 (out of service), DVS 0: 130."""
+    _, g, _ = walk
+    e = g["gnss/ephemeris"].columns
+    gal14 = (e["system"] == SYSTEMS["GALILEO"]) & (e["prn"] == 14)
+    assert gal14.any() and set(e["health"][gal14].tolist()) == {130}
+
+
 # ------------------------------------------------------------------------------ broken inputs
 
 

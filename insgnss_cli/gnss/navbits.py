@@ -227,8 +227,10 @@ def decode_inav(words: dict[int, int], prn: int, t_ref: float) -> dict:
         raise ValueError(f"E{prn:02d}: word 4 SVID {svid}")
     toe = _bits(w1, 128, 16, 14) * 60.0
     toc = _bits(w4, 128, 54, 14) * 60.0
-    e1b_dvs, e1b_hs = _bits(w5, 128, 73, 1), _bits(w5, 128, 70, 2)
-    e5b_dvs, e5b_hs = _bits(w5, 128, 72, 1), _bits(w5, 128, 68, 2)
+    # word type 5 (ICD Table 44): type 6, ai0 11, ai1 11, ai2 14, region flags 5, BGD(E1,E5a) 10 (bit 47),
+    # BGD(E1,E5b) 10 (57), E5b HS 2 (67), E1-B HS 2 (69), E5b DVS 1 (71), E1-B DVS 1 (72), WN 12 (73), TOW 20
+    e5b_hs, e1b_hs = _bits(w5, 128, 67, 2), _bits(w5, 128, 69, 2)
+    e5b_dvs, e1b_dvs = _bits(w5, 128, 71, 1), _bits(w5, 128, 72, 1)
     t_oe = _near(toe, t_ref)
     row = {
         "system": SYSTEMS["GALILEO"], "prn": prn,
