@@ -229,6 +229,29 @@ def test_walk_e14_inav_health_is_e1b_and_e5b_out_of_service(walk):
     assert gal14.any() and set(e["health"][gal14].tolist()) == {130}
 
 
+def test_walk_cpstdev_15_phases_are_invalid_and_counted(walk):
+    """RXM-RAWX cpStdev = 15 means "invalid" (u-blox F9 interface description): such a phase is stored
+    as no phase (adr NaN, phase_lock False, like a clear cpValid) and named in convert's warning. The
+    walk has 8 of them among its cpValid phases (counted independently with pyubx2)."""
+    pyubx2 = pytest.importorskip("pyubx2")
+    from insgnss_cli.convert import _warnings
+
+    path, g, r = walk
+    n_invalid = 0
+    with open(path, "rb") as f:
+        for _, msg in pyubx2.UBXReader(f, protfilter=2):
+            if msg.identity == "RXM-RAWX":
+                n_invalid += sum(getattr(msg, f"cpValid_{j + 1:02d}") == 1 and getattr(msg, f"cpStd_{j + 1:02d}")
+                                 == 15 for j in range(msg.numMeas))
+    assert n_invalid == 8
+    obs = g["gnss/obs"].columns
+    cp_valid_bit = (obs["status"] & 2) == 2
+    assert int(cp_valid_bit.sum() - obs["phase_lock"].sum()) == n_invalid
+    assert np.array_equal(np.isfinite(obs["adr"]), obs["phase_lock"])
+    assert np.isnan(obs["adr_std"][cp_valid_bit & ~obs["phase_lock"]]).all()
+    assert "cpStdev 15 = invalid) 8" in _warnings({"ubx": {path.name: r}})[0]
+
+
 # ------------------------------------------------------------------------------ broken inputs
 
 

@@ -11,7 +11,8 @@ Mapping (see also the report's ``mapping`` entry):
 * RXM-RAWX → ``gnss/obs`` + ``gnss/epochs``: t = week·604800 + rcvTow (receiver time, GPS scale);
   signal = RINEX 3 code from (gnssId, sigId) (:data:`SIGNALS`); ``psr`` = prMes (NaN when
   trkStat.prValid is clear), ``psr_std`` = 0.01·2^prStd m; ``adr`` = −cpMes (NovAtel ADR sign:
-  ADR = −carrier phase; NaN when cpValid is clear), ``adr_std`` = 0.004·cpStd cycles;
+  ADR = −carrier phase; NaN when cpValid is clear or cpStd = 15, "invalid": counted in the
+  report's ``doubted``), ``adr_std`` = 0.004·cpStd cycles (NaN for 15);
   ``doppler`` = doMes Hz (RINEX sign); ``locktime`` ms → s; ``status`` = trkStat;
   ``code_lock`` = prValid, ``phase_lock`` = cpValid, ``parity_known`` = halfCyc (half-cycle
   ambiguity resolved), ``half_cycle_added`` = subHalfCyc. GLONASS ``prn`` = slot (svId 255 =
@@ -275,8 +276,8 @@ def read_ubx(path: Path, week_hint: int | None = None) -> tuple[dict[str, Group]
 
 MAPPING = {
     "RXM-RAWX": "gnss/obs+gnss/epochs: t=week*604800+rcvTow; psr=prMes (NaN unless prValid); psr_std=0.01*2^prStd;"
-                " adr=-cpMes (NovAtel ADR sign; NaN unless cpValid); adr_std=0.004*cpStd; doppler=doMes;"
-                " cn0=cno; locktime=ms/1000; status=trkStat; code_lock=prValid; phase_lock=cpValid;"
+                " adr=-cpMes (NovAtel ADR sign; NaN unless cpValid and cpStd < 15); adr_std=0.004*cpStd; doppler=doMes;"
+                " cn0=cno; locktime=ms/1000; status=trkStat; code_lock=prValid; phase_lock=cpValid and cpStd < 15;"
                 " parity_known=halfCyc; half_cycle_added=subHalfCyc; glo_freq=freqId-7",
     "RXM-SFRBX": "gnss/ephemeris (GPS/QZSS LNAV, Galileo I/NAV E1-B, BeiDou D1/D2), gnss/glonass_ephemeris,"
                  " gnss/iono (GPS LNAV subframe 4 page 18)",
@@ -364,7 +365,14 @@ def _decode_rawx(buf, starts, lens, counts: _Counts, report: dict, groups: dict)
     new_index[kept] = np.arange(len(kept))
     epoch = new_index[ep_index]
     trk = m["trkStat"].astype(np.uint32)
+    cp_std = (m["cpStdev"] & 0x0F).astype(np.float64)
     pr_valid, cp_valid = (trk & 1) == 1, (trk & 2) == 2
+    # cpStdev 0x0F: "the value is invalid" (F9 HPG 1.32 Interface Description, UBX-RXM-RAWX): no phase
+    cp_std_invalid = cp_valid & (cp_std == 15)
+    cp_valid &= ~cp_std_invalid
+    if cp_std_invalid.any():
+        report.setdefault("doubted", {})["RXM-RAWX carrier phases dropped (cpStdev 15 = invalid)"] = int(
+            cp_std_invalid.sum())
     glo_freq = np.where(glo, m["freqId"].astype(np.int64) - 7, 0)
     obs_t = t[ep_index]
     freq = carrier_frequencies_hz(sys_code, signal, glo_freq)
@@ -376,7 +384,7 @@ def _decode_rawx(buf, starts, lens, counts: _Counts, report: dict, groups: dict)
         psr_std=0.01 * 2.0 ** (m["prStdev"] & 0x0F).astype(np.float64),
         doppler=m["doMes"].astype(np.float64),
         adr=np.where(cp_valid, -m["cpMes"], np.nan),
-        adr_std=0.004 * (m["cpStdev"] & 0x0F).astype(np.float64),
+        adr_std=np.where(cp_std_invalid, np.nan, 0.004 * cp_std),
         cn0=m["cno"], locktime=m["locktime"] / 1000.0, status=trk,
         phase_lock=cp_valid, code_lock=pr_valid, parity_known=(trk & 4) == 4, half_cycle_added=(trk & 8) == 8,
     )  # fmt: skip
