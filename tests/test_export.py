@@ -215,6 +215,40 @@ def test_decimation_keeps_at_most_the_limit_plus_outage_ends(run_dir: Path, tmp_
     assert summary["rows_written"] == len(idx) and summary["decimation_step"] == 6
 
 
+def test_kml_validates_against_the_kml_22_xsd_and_reads_with_fastkml(run_dir: Path, tmp_path: Path) -> None:
+    """The OGC KML 2.2 schema with Google's gx extension (the XSDs fastkml ships) accepts the file, so
+    element order is the schema's (Document: Style before Schema; Style: IconStyle before LineStyle),
+    and fastkml reads back every placemark with its track."""
+    etree = pytest.importorskip("lxml.etree")
+    fastkml = pytest.importorskip("fastkml")
+    out = tmp_path / "sol.kml"
+    export_solution(run_dir, "kml", None, out)
+    xsd = Path(fastkml.__file__).parent / "schema" / "kml22gx.xsd"  # imports ogckml22.xsd
+    schema = etree.XMLSchema(etree.parse(str(xsd)))
+    ok = schema.validate(etree.parse(str(out)))
+    assert ok, "\n".join(f"line {e.line}: {e.message}" for e in schema.error_log)
+    doc = fastkml.KML.parse(out, strict=True, validate=True)
+    (document,) = doc.features
+    placemarks = [pm for folder in document.features for pm in folder.features]
+    assert len(placemarks) == len(_kml_tracks(out))
+    assert {s.id for s in document.styles} >= {"outage", "gnss_gap"}
+
+
+def test_geojson_reads_with_the_geojson_package(run_dir: Path, tmp_path: Path) -> None:
+    """The ``geojson`` package accepts the export as valid GeoJSON (RFC 7946) with one LineString and
+    one Point per epoch, WGS84 longitude first."""
+    geojson = pytest.importorskip("geojson")
+    out = tmp_path / "sol.geojson"
+    export_solution(run_dir, "geojson", None, out)
+    obj = geojson.loads(out.read_text())
+    assert isinstance(obj, geojson.FeatureCollection) and obj.is_valid, obj.errors()
+    line, *points = obj["features"]
+    assert isinstance(line.geometry, geojson.LineString) and len(line.geometry.coordinates) == 600
+    assert len(points) == 600 and all(isinstance(p.geometry, geojson.Point) and p.geometry.is_valid for p in points)
+    lon, lat, _ = points[0].geometry.coordinates
+    assert lon == pytest.approx(7.68, abs=1e-6) and lat == pytest.approx(45.07, abs=1e-6)
+
+
 def test_geojson_line_and_points_with_properties(run_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "sol.geojson"
     export_solution(run_dir, "geojson", None, out)

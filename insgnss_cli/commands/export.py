@@ -325,19 +325,21 @@ def write_kml(track: Track, out: Path, max_points: int = MAX_MAP_POINTS) -> dict
     doc = ET.SubElement(root, "Document")
     _kml_text(doc, "name", f"insgnss {track.title()}")
     _kml_text(doc, "description", _legend_html(track, cls_all, idx, step))
+    # KML 2.2 schema order (ogckml22.xsd): a Document's styles (FeatureType) before its Schema
+    # (DocumentType), and in a Style IconStyle before LineStyle
+    for sid, _, color, _ in STYLES:
+        st = ET.SubElement(doc, "Style", id=sid)
+        ic = ET.SubElement(st, "IconStyle")
+        _kml_text(ic, "color", color)
+        _kml_text(ic, "scale", "0.6")
+        ls = ET.SubElement(st, "LineStyle")
+        _kml_text(ls, "color", color)
+        _kml_text(ls, "width", "5" if sid in ("outage", "gnss_gap") else "3")
     schema = ET.SubElement(doc, "Schema", id="insgnss_epoch", name="insgnss_epoch")
     for name, typ, disp in (("sigma_h_m", "float", "σ horizontal (m)"), ("heading_deg", "float", "heading (deg)"),
                             ("n_sats", "int", "satellites used")):
         field = ET.SubElement(schema, f"{{{GX_NS}}}SimpleArrayField", name=name, type=typ)
         _kml_text(field, "displayName", disp)
-    for sid, _, color, _ in STYLES:
-        st = ET.SubElement(doc, "Style", id=sid)
-        ls = ET.SubElement(st, "LineStyle")
-        _kml_text(ls, "color", color)
-        _kml_text(ls, "width", "5" if sid in ("outage", "gnss_gap") else "3")
-        ic = ET.SubElement(st, "IconStyle")
-        _kml_text(ic, "color", color)
-        _kml_text(ic, "scale", "0.6")
     folders = {"sigma": ET.SubElement(doc, "Folder"), "outage": ET.SubElement(doc, "Folder")}
     _kml_text(folders["sigma"], "name", "Track by horizontal σ")
     _kml_text(folders["outage"], "name", "GNSS outages and gaps")
