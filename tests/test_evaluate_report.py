@@ -97,6 +97,30 @@ def test_report_statistics_skip_and_innovations():
         _report(_errors(), extra={"rms": {}})
 
 
+def test_skip_past_the_end_says_nothing_was_evaluated(tmp_path):
+    """output.skip_s longer than the run: every statistic is null and report.json's reasons, the md
+    cells, the console and the HTML report's null cells say that skip_s exceeds the run — not "no
+    reference velocity" or "not available"."""
+    from insgnss_cli.evaluate.html import null_reason
+
+    rep = _report(_errors(attitude=True), skip_s=500.0)
+    assert rep["evaluation"]["epochs"] == 0 and rep["rms"]["position_enu_m"] == [None] * 3
+    why = "nothing evaluated: output.skip_s = 500 s exceeds the run (199.0 s of solution compared with the reference)"
+    assert rep["reasons"] == {"rms": why, "max": why, "p95": why, "nees": why}
+    _, md_path = report.write_report(rep, tmp_path)
+    md = md_path.read_text()
+    assert md.count(f"— ({why})") >= 3 * len(report.TABLE_ROWS)
+    tables = md[: md.index("## GNSS outages")]  # outage drift is not subject to skip_s
+    assert "no reference" not in tables and "not available" not in tables
+    for path in ("rms.velocity_enu_m_s", "max.attitude_deg", "p95.position_enu_m", "nees"):
+        assert null_reason(rep, path) == why
+        assert null_reason({k: rep[k] for k in ("rms", "max", "p95", "nees")}, path, parent=rep) == why  # smoothed
+    console = Console(width=400, record=True)
+    console.print(report.rich_table(rep))
+    assert "exceeds the run" in console.export_text()
+    assert "reasons" not in _report(_errors(attitude=True), skip_s=100.0)
+
+
 def test_report_without_reference_is_all_null():
     rep = report.build_report(FILTER, None, [], {"data_s": 10.0, "wall_s": 0.0}, t0=T0)
     assert rep["rms"]["position_enu_m"] == [None] * 3 and rep["max"]["position_enu_m"] == [None] * 3

@@ -195,7 +195,20 @@ def build_report(
         stats = innovation_stats(innovations, skip_s, errors.t_start if len(errors) else None)
         report["innovations"] = stats
         report["gating"] = _gating(stats)
+    skipped_all = skip_past_end(errors, used, skip_s)
+    if skipped_all:
+        report["reasons"] = {key: skipped_all for key in ("rms", "max", "p95", "nees")}
     return complete_report(report, timing, extra)
+
+
+def skip_past_end(errors: ErrorSeries, used: ErrorSeries, skip_s: float) -> str | None:
+    """The reason every statistic is null when ``output.skip_s`` leaves no compared epoch (None
+    when something was evaluated, or when there was nothing to compare in the first place)."""
+    if not len(errors) or len(used) or skip_s <= 0:
+        return None
+    span = float(np.max(errors.t) - errors.t_start)
+    return (f"nothing evaluated: output.skip_s = {skip_s:g} s exceeds the run "
+            f"({span:.1f} s of solution compared with the reference)")
 
 
 def complete_report(report: dict, timing: Mapping, extra: Mapping | None = None) -> dict:
