@@ -172,12 +172,14 @@ class ImuCfg(_Strict):
         "Velocity random walk, m/s/√h (accelerometer white noise). Example: 0.029 (ADIS16488)"))
     gyro_bias_sigma_deg_h: float | None = Field(None, gt=0, description=(
         "In-run gyro bias: steady-state σ of the first-order Gauss-Markov process, deg/h per axis. Example: 5.1"))
-    gyro_bias_tau_s: float | None = Field(None, gt=0, description=(
-        "Correlation time of the in-run gyro bias, s. Example: 500"))
+    gyro_bias_tau_s: float | None = Field(None, ge=1.0, description=(
+        "Correlation time of the in-run gyro bias, s; at least 1 s, which the covariance step (filter.covariance_dt_s "
+        "≤ 1 s) resolves: a faster process is white noise (arw_deg_rt_h). Example: 500"))
     accel_bias_sigma_mg: float | None = Field(None, gt=0, description=(
         "In-run accelerometer bias: Gauss-Markov σ, mg (1 mg = 9.80665e-3 m/s²) per axis. Example: 0.1"))
-    accel_bias_tau_s: float | None = Field(None, gt=0, description=(
-        "Correlation time of the in-run accelerometer bias, s. Example: 500"))
+    accel_bias_tau_s: float | None = Field(None, ge=1.0, description=(
+        "Correlation time of the in-run accelerometer bias, s; at least 1 s (as gyro_bias_tau_s; faster: "
+        "vrw_m_s_rt_h). Example: 500"))
     gyro_turn_on_sigma_deg_h: float | None = Field(None, ge=0, description=(
         "Turn-on gyro bias σ, deg/h per axis (constant per run: its own state with 27/29 states, added to the "
         "bias σ with 15/17). Example: 720"))
@@ -192,8 +194,9 @@ class ImuCfg(_Strict):
         "Example: 0.05"))
     accel_misalignment_deg: float | None = Field(None, ge=0, description=(
         "Accelerometer axis misalignment σ per off-diagonal coupling, degrees. Example: 0.035"))
-    scale_tau_h: float = Field(10.0, gt=0, description=(
-        "Correlation time of the scale-factor errors, hours (thesis: 10 h). Example: 10"))
+    scale_tau_h: float = Field(10.0, ge=0.001, description=(
+        "Correlation time of the scale-factor errors, hours (thesis: 10 h); at least 0.001 h (3.6 s, as "
+        "gyro_bias_tau_s). Example: 10"))
     mounting_rpy_deg: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description=(
         "Rotation from the IMU axes to the body axes (body: x right, y forward, z up), [roll, pitch, yaw] in "
         "degrees, the same sequence as the vehicle attitude: C_imu_b = R_z(−yaw) R_x(pitch) R_y(roll), v_body = "
@@ -310,12 +313,13 @@ class GnssCfg(_Strict):
     cn0_weighting: bool = Field(False, description=(
         "Scale the variances by C/N0 as well (10^((45 − C/N0)/10)). Example: false"))
     use_doppler: bool = Field(True, description="TC: use the range rates as well as the pseudoranges. Example: true")
-    clock_h0: float = Field(2e-19, gt=0, description=(
-        "Receiver oscillator Allan variance coefficient h0 (s): clock bias PSD c²h0/2 (TCXO: 2e-19). Example: "
-        "2e-19"))
-    clock_h_2: float = Field(2e-20, gt=0, description=(
-        "Receiver oscillator Allan variance coefficient h−2 (1/s): clock drift PSD 2π²c²h−2 (TCXO: 2e-20). "
-        "Example: 2e-20"))
+    clock_h0: float = Field(2e-19, gt=0, le=1e-12, description=(
+        "Receiver oscillator Allan variance coefficient h0 (s): clock bias PSD c²h0/2 (TCXO: 2e-19; at most 1e-12, "
+        "σ_y(1 s) ≈ 7e-7, beyond any receiver clock; larger would swamp the covariance in double precision). "
+        "Example: 2e-19"))
+    clock_h_2: float = Field(2e-20, gt=0, le=1e-12, description=(
+        "Receiver oscillator Allan variance coefficient h−2 (1/s): clock drift PSD 2π²c²h−2 (TCXO: 2e-20; at most "
+        "1e-12, as clock_h0). Example: 2e-20"))
 
     _lever = field_validator("lever_arm_m")(classmethod(lambda cls, v: _check_lever_arm(v)))
 
@@ -405,8 +409,8 @@ class OutputCfg(_Strict):
     dir: Path = Field(Path("out"), description=(
         "Run folder (replaced as a whole when the run succeeds); relative to the config file's folder. Example: "
         "out/ekf_lc_15"))
-    rate_hz: float | None = Field(50.0, gt=0, description=(
-        "Solution rows per second, Hz; null = every IMU sample. Example: 50"))
+    rate_hz: float | None = Field(50.0, ge=0.001, description=(
+        "Solution rows per second, Hz (at least 0.001); null = every IMU sample. Example: 50"))
     plots: bool = Field(True, description="Write plots/*.png. Example: false")
     skip_s: float = Field(0.0, ge=0, description=(
         "Convergence time left out of the error, NEES and innovation statistics, s from the first solution row. "
@@ -426,8 +430,9 @@ class SmootherCfg(_Strict):
         "Example: true"))
     # grid nodes inside gaps between measurements (outages) longer than this; the output rows
     # between two nodes interpolate the smoothed correction linearly (estimation/smoother.py)
-    node_interval_s: float = Field(1.0, gt=0, le=60, description=(
-        "Grid nodes inside measurement gaps (outages) longer than this, s; rows between nodes interpolate the "
+    node_interval_s: float = Field(1.0, ge=0.01, le=60, description=(
+        "Grid nodes inside measurement gaps (outages) longer than this, s (at least 0.01, about the covariance "
+        "step: closer nodes add memory, not accuracy); rows between nodes interpolate the "
         "smoothed correction. Example: 1"))
 
 

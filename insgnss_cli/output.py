@@ -112,6 +112,10 @@ class RunOutputs:
 
     def write_forward(self, solution: dict) -> None:
         """Write the forward solution (group ``forward`` when smoothed: then it is not kept)."""
+        n = len(solution["t"])
+        if n < 2:  # output.rate_hz below one row per run: nothing to evaluate, plot or interpolate
+            raise InputError(f"{n} solution row(s) at {self.cfg.output.rate_hz:g} Hz; the run needs at least 2 "
+                             f"(raise output.rate_hz)", "output.rate_hz")
         self.file.write("forward" if self.smoothing else "solution", solution)
         self.forward["solution"] = None if self.smoothing else solution
 

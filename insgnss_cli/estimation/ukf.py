@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from insgnss_cli.errors import FilterDivergence
 from insgnss_cli.estimation.ekf import Innovation, error_into, feedback_into
 from insgnss_cli.estimation.states import (
     I_BA,
@@ -104,7 +105,11 @@ class SigmaPoints:
             reach = float(np.sqrt((L[self.att] ** 2).sum(axis=0)).max())  # largest |ψ_i| of the points
             if reach > ATT_REACH_MAX:  # scaled UT with α' = s·α: √(n + λ') = s·√(n + λ) (eqs 3.24–3.26)
                 s = ATT_REACH_MAX / reach
-                self.w = ukf_weights(n, s * self.base.alpha, self.base.beta, self.base.kappa)
+                try:
+                    self.w = ukf_weights(n, s * self.base.alpha, self.base.beta, self.base.kappa)
+                except ValueError:  # α' so small that the weights cancel out in double precision
+                    raise FilterDivergence(f"attitude σ ran away: the sigma points reach {reach:.3g} rad, beyond "
+                                           f"what the unscented transform can narrow to π/2 (block att)") from None
                 L = s * L
                 self.narrowed += 1
         X = np.empty((2 * n + 1, n))  # eq. 3.24: 0, then the columns of L, then their negatives
