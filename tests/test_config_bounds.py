@@ -191,7 +191,8 @@ def base_config(tmp_path_factory) -> Path:
     run_scenario(Scenario.model_validate(SCENARIO), d / "sim", d / "sim")
     base = {"trial": str(d / "sim" / "trial.h5"), "reference": "trial",
             "filter": {"kind": "ekf", "coupling": "lc", "states": 15}, "imu": {"preset": "adis16488"},
-            "gnss": {"source": "bestpos", "lever_arm_m": [0.0, 0.0, 1.0]},
+            "gnss": {"source": "bestpos", "lever_arm_m": [0.0, 0.0, 1.0], "sigma_zenith_m": 1.0,
+                     "doppler_sigma_m_s": 0.05},  # the simulated receiver's: code 0.5 m + multipath 0.5 m
             "alignment": {"mode": "static", "static_span_s": 12.0},
             "output": {"dir": str(d / "out"), "plots": False, "rate_hz": 10}}
     path = d / "base.yaml"
