@@ -306,10 +306,11 @@ class GnssCfg(_Strict):
     # tightly coupled (thesis §2.1.4.7, §4.3.2.2)
     elevation_mask_deg: float = Field(10.0, ge=0, lt=90, description=(
         "Elevation mask of TC and of this run's SPP, degrees above the local horizon. Example: 15"))
-    sigma_zenith_m: float = Field(6.0, gt=0, description=(
-        "Pseudorange σ at zenith, m: σ = σ_z / sin(elevation) (TC and SPP). Example: 6.0"))
-    doppler_sigma_m_s: float = Field(0.1, gt=0, description=(
-        "Range-rate (Doppler) σ at zenith, m/s, scaled by 1/sin(elevation) like the pseudorange. Example: 0.1"))
+    sigma_zenith_m: float = Field(6.0, ge=0.001, description=(
+        "Pseudorange σ at zenith, m: σ = σ_z / sin(elevation) (TC and SPP); at least 1 mm. Example: 6.0"))
+    doppler_sigma_m_s: float = Field(0.1, ge=0.0001, description=(
+        "Range-rate (Doppler) σ at zenith, m/s, scaled by 1/sin(elevation) like the pseudorange; at least "
+        "0.1 mm/s. Example: 0.1"))
     cn0_weighting: bool = Field(False, description=(
         "Scale the variances by C/N0 as well (10^((45 − C/N0)/10)). Example: false"))
     use_doppler: bool = Field(True, description="TC: use the range rates as well as the pseudoranges. Example: true")

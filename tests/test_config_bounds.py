@@ -44,9 +44,9 @@ SCENARIO = {
 }
 DURATION_S = 36.0
 
-VARIANTS = (  # (kind, coupling, states, smoother): the rotation of the key × value cases
+VARIANTS = (  # (kind, coupling, states, smoother): the rotation of the key × value cases (UKF: 3× the time)
     ("ekf", "lc", 15, True), ("ekf", "tc", 17, False), ("ukf", "lc", 27, True), ("ekf", "lc", 27, False),
-    ("ekf", "tc", 29, True), ("ukf", "tc", 17, False), ("ekf", "lc", 15, False), ("ukf", "lc", 15, True),
+    ("ekf", "tc", 29, True), ("ekf", "lc", 15, False), ("ukf", "tc", 17, True), ("ekf", "tc", 17, True),
 )
 FULL_MATRIX = tuple((k, c, n, True) for k in ("ekf", "ukf") for c, ns in (("lc", (15, 27)), ("tc", (17, 29)))
                     for n in ns)  # smoothed: the forward pass runs too
@@ -89,6 +89,8 @@ MAY_DIVERGE: dict[tuple[str, float], str] = {
     ("alignment.pitch_deg", -HUGE): "a given pitch (1e12° mod 360°) that is not the vehicle's",
     ("alignment.min_speed_m_s", TINY): "the heading taken from the GNSS velocity of a standing vehicle (noise)",
     ("gnss.vel_sigma_per_pos_sigma", TINY): "velocity σ at its 0.02 m/s floor: tighter than this receiver's velocity",
+    ("gnss.sigma_zenith_m", 0.001): "1 mm pseudoranges from a receiver with 0.7 m code noise (TC)",
+    ("gnss.doppler_sigma_m_s", 0.0001): "0.1 mm/s range rates from a receiver with 0.03 m/s Doppler noise (TC)",
 }
 # Cases that still end in a false "diverged" until a change in pipeline.py (off limits to this
 # branch) is applied; test_pending_pipeline_fixes fails (strict xfail) once they pass: then drop them.
