@@ -137,6 +137,10 @@ class RunOutputs:
 
     def write_forward(self, solution: dict) -> None:
         """Write the forward solution (group ``forward`` when smoothed: then it is not kept)."""
+        n = len(solution["t"])
+        if n < 2:  # output.rate_hz below one row per run: nothing to evaluate, plot or interpolate
+            raise InputError(f"{n} solution row(s) at {self.cfg.output.rate_hz:g} Hz; the run needs at least 2 "
+                             f"(raise output.rate_hz)", "output.rate_hz")
         self.file.write("forward" if self.smoothing else "solution", solution)
         self.forward["solution"] = None if self.smoothing else solution
 
@@ -160,6 +164,8 @@ class RunOutputs:
         innovations = loop.innovations if len(loop.innovations.get("t", [])) else None
         report = build_report(self.filter_info, errors, drifts, {}, t0=self.t0, skip_s=cfg.output.skip_s,
                               innovations=innovations)
+        if report.get("reasons"):  # output.skip_s past the end: say so once, not only in every cell
+            self.warnings.append(report["reasons"]["rms"])
         report["health"] = to_json_safe(assess(report.get("innovations"), solution, loop.gating))
         report["visibility_windows"] = visibility_windows_report(cfg.gnss.visibility, errors, self.t0)
         report["reference_available"] = errors is not None

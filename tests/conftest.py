@@ -1,4 +1,5 @@
-"""Shared fixtures: the real logs under ../shared/data (tests skip with a reason when absent)."""
+"""Shared fixtures: the real logs under ../shared/data, or $INSGNSS_SHARED_DATA (a git worktree elsewhere);
+tests skip with a reason when absent."""
 
 from __future__ import annotations
 
