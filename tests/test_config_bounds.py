@@ -20,6 +20,7 @@ import typing
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from pydantic import BaseModel
@@ -94,11 +95,6 @@ MAY_DIVERGE: dict[tuple[str, float], str] = {
 }
 # Cases that still end in a false "diverged" until a change in pipeline.py (off limits to this
 # branch) is applied; test_pending_pipeline_fixes fails (strict xfail) once they pass: then drop them.
-PENDING_PIPELINE: dict[tuple[str, float], str] = {
-    ("gnss.pos_error_tau_s", HUGE): "position_error_inflation sums ρ^k over infinitely many epochs: R × 2e12 "
-                                    "(the finite sum over the run's epochs is at most N)",
-}
-PENDING_VARIANT = ("ekf", "tc", 17, True)
 
 
 @dataclass(frozen=True)
@@ -239,7 +235,7 @@ def test_every_numeric_key_is_enumerated_and_the_lists_name_real_keys():
     paths = {k.path for k in numeric_keys()}
     assert len(paths) >= 70
     assert set(NOT_PROBED) <= paths and set(ZERO_PRIOR_KEYS) <= paths and set(NO_INFORMATION) <= paths
-    assert {k for k, _ in MAY_DIVERGE} <= paths and {k for k, _ in PENDING_PIPELINE} <= paths
+    assert {k for k, _ in MAY_DIVERGE} <= paths
 
 
 def _cases():
@@ -259,7 +255,7 @@ def test_every_numeric_key_at_its_bounds(base_config, tmp_path):
         code, msg = run_case(base_config, [*_variant_sets(v), setting], tmp_path / f"c{i}")
         outcomes.append(((key.path, float(value)), v, code, msg))
     print(f"{len(outcomes)} cases, exits:", {c: sum(o[2] == c for o in outcomes) for c in (0, 2, 3)})
-    _check(outcomes, {**MAY_DIVERGE, **PENDING_PIPELINE})
+    _check(outcomes, MAY_DIVERGE)
 
 
 @pytest.mark.parametrize("key", ZERO_PRIOR_KEYS)
@@ -280,11 +276,19 @@ def test_kf_gins_mapped_config_runs_forward_and_smoothed(base_config, tmp_path):
     assert [(v, code, msg) for _, v, code, msg in outcomes if code != 0] == []
 
 
-@pytest.mark.xfail(strict=True, reason="needs the pipeline.py change of PENDING_PIPELINE (reported to the lead)")
-def test_pending_pipeline_fixes(base_config, tmp_path):
-    outcomes = []
-    for (path, value), _ in PENDING_PIPELINE.items():
-        key = next(k for k in numeric_keys() if k.path == path)
-        code, msg = run_case(base_config, [*_variant_sets(PENDING_VARIANT), override(key, value)], tmp_path / "p")
-        outcomes.append(((path, value), PENDING_VARIANT, code, msg))
-    _check(outcomes, MAY_DIVERGE)
+def test_position_error_inflation_is_the_variance_of_the_run_mean():
+    """gnss.pos_error_tau_s: the factor equals Var(mean of N epochs) / (σ²/N) for a share f of
+    Gauss-Markov error (correlation ρ^|i−j|) computed from the full correlation matrix, and stays at
+    most 1 + f (N − 1) however long τ is (1e12 s used to give 2e12 and a diverged run)."""
+    from types import SimpleNamespace
+
+    from insgnss_cli.pipeline.gnss import position_error_inflation
+
+    t = np.arange(300.0) * 0.5
+    for tau in (0.3, 5.0, 400.0, 1e12):
+        g = SimpleNamespace(pos_error_tau_s=tau, pos_error_correlated_fraction=0.4)
+        rho = np.exp(-0.5 / tau)
+        corr = rho ** np.abs(np.subtract.outer(np.arange(300), np.arange(300)))
+        direct = 0.6 + 0.4 * corr.sum() / 300.0  # white share + correlated share, relative to σ²/N
+        assert position_error_inflation(g, t) == pytest.approx(direct, rel=1e-9)
+        assert position_error_inflation(g, t) <= 1.0 + 0.4 * 299 + 1e-9

@@ -125,12 +125,15 @@ def sigma_floor_counts(g, sig_pos: np.ndarray, sig_vel: np.ndarray, has_vel: np.
 def position_error_inflation(g, t: np.ndarray) -> float:
     """Factor on R_pos for time-correlated position errors (``gnss.pos_error_tau_s``): the share f
     of the error variance that is Gauss-Markov with correlation ρ = exp(−Δt/τ) between epochs
-    makes the variance of an average over many epochs Σ_k ρ_k = 1 + 2fρ/(1 − ρ) times larger
-    than for independent epochs (Δt: the median epoch interval)."""
+    makes the variance of the mean of the run's N epochs 1 + 2f Σ_{k=1}^{N−1} (1 − k/N) ρ^k times
+    larger than for independent epochs (Δt: the median epoch interval). The finite sum stays ≤ N
+    as τ → ∞ (an error constant over the run: the run's epochs count as one), where the infinite
+    one, 1 + 2fρ/(1 − ρ), grows without bound."""
     if g.pos_error_tau_s is None or len(t) < 2:
         return 1.0
     rho = math.exp(-float(np.median(np.diff(t))) / g.pos_error_tau_s)
-    return 1.0 + 2.0 * g.pos_error_correlated_fraction * rho / (1.0 - rho)
+    k = np.arange(1, len(t))
+    return 1.0 + 2.0 * g.pos_error_correlated_fraction * float(np.sum((1.0 - k / len(t)) * rho**k))
 
 
 def _matching_velocity(trial: Trial, t: np.ndarray,
