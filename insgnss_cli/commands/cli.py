@@ -151,6 +151,12 @@ def simulate(
         f"{summary['spp_fixes']} SPP fixes",
         highlight=False,
     )
+    if "base" in summary:
+        b = summary["base"]
+        console.print(f"base station: {b['epochs']} epochs, {b['baseline_km']:.2f} km from the start; slips injected: "
+                      f"rover {summary['slips']['rover']}, base {summary['slips']['base']}", highlight=False)
+    for w in summary.get("warnings", []):
+        err_console.print(f"[yellow]warning:[/yellow] {w}", highlight=False, soft_wrap=True)
 
 
 def load_config(config: Path, overrides: list[str] | None = None):

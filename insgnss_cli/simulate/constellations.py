@@ -16,9 +16,11 @@ Every table uses the schema's columns and time conventions (``gnss/ephemeris``,
   toe on an 8 s grid.
 * GLONASS: Walker 24/3/1 (slots 1–24, a = 25 510 km, i = 64.8°) with the frequency numbers of
   the real constellation (antipodal slots share one). State vectors at t_b every 30 min of UTC
-  (GPS seconds = UTC + leap seconds), covering the requested span ±15 min. The truth orbit is
-  *defined* as the RK4 integration of ``gnss/glonass.py`` (ICD 5.1 A.3.1.2, the same equations
-  and step rule) from the first state: each later t_b's state is that integration carried on,
+  (GPS seconds = UTC + leap seconds), the first at or before the first epoch (no t_b after the
+  first epoch it serves), up to the one nearest the end (``glonass_t_b``). The truth
+  orbit is *defined* as the RK4 integration of ``gnss/glonass.py`` (ICD 5.1 A.3.1.2, the same
+  equations and step rule) from the state at the t_b nearest the trajectory's start (the
+  reference): each other t_b's state is that integration carried on (backwards for an earlier one),
   the luni-solar acceleration of a satellite is constant over the span, and τ_n continues
   γ_n's drift, so consecutive broadcast rows lie on one orbit and one clock (to the RK4 step
   change, < 1 mm) and the truth a receiver sees is the broadcast model itself.
@@ -151,20 +153,29 @@ def beidou_ephemeris(t_mid: float, planes: int = 3, per_plane: int = 8, phasing:
 
 
 def glonass_t_b(t0: float, t1: float) -> np.ndarray:
-    """t_b (GPS s) every 30 min of UTC so that every time in [t0, t1] is within 15 min of one."""
-    k0 = math.floor((t0 - LEAP_S) / 1800.0 + 0.5)
+    """t_b (GPS s) every 30 min of UTC serving [t0, t1]: the first at or before t0 (no set after the
+    first epoch it serves), then up to the one nearest t1 (t_b is the middle of the 30 min a set is
+    broadcast in, ICD 5.1 §4.4: receivers use the nearest, |t − t_b| ≤ 15 min)."""
+    k0 = math.floor((t0 - LEAP_S) / 1800.0)
     k1 = math.floor((t1 - LEAP_S) / 1800.0 + 0.5)
     return LEAP_S + 1800.0 * np.arange(k0, k1 + 1)
 
 
+def glonass_t_b_reference(t0: float) -> float:
+    """The t_b (GPS s) whose state defines the simulated orbits: the one nearest the trajectory's start."""
+    return LEAP_S + 1800.0 * math.floor((t0 - LEAP_S) / 1800.0 + 0.5)
+
+
 def glonass_ephemeris(t0: float, t1: float, planes: int = 3, per_plane: int = 8, phasing: int = 1,
-                      seed: int = 3) -> dict[str, np.ndarray]:
-    """GLONASS state vectors at every t_b covering [t0, t1] (see the module docstring)."""
+                      seed: int = 3, t_first: float | None = None) -> dict[str, np.ndarray]:
+    """GLONASS state vectors at every t_b serving the epochs from ``t_first`` (default t0) to t1 (see
+    the module docstring)."""
     rng = np.random.default_rng(seed)
     n = planes * per_plane
     if n > len(GLONASS_FREQ):
         raise ValueError(f"GLONASS: at most {len(GLONASS_FREQ)} satellites")
-    t_b = glonass_t_b(t0, t1)
+    t_b = glonass_t_b(t0 if t_first is None else t_first, t1)
+    t_ref = glonass_t_b_reference(t0)
     plane, slot = np.divmod(np.arange(n), per_plane)
     a = 25510e3
     node = 2 * np.pi * plane / planes + rng.uniform(-0.01, 0.01, n)
@@ -179,12 +190,16 @@ def glonass_ephemeris(t0: float, t1: float, planes: int = 3, per_plane: int = 8,
     a_ls = rng.uniform(-2.5e-6, 2.5e-6, (n, 3))
     tau0 = rng.uniform(-3e-4, 3e-4, n)
     gamma = rng.uniform(-2e-12, 2e-12, n)
-    rows_r, rows_v, rows_tau = [r], [v], [tau0]
-    for k in range(1, len(t_b)):
-        r, v, _ = glo.integrate(r, v, a_ls, np.full(n, t_b[k] - t_b[k - 1]))
-        rows_r.append(r)
-        rows_v.append(v)
-        rows_tau.append(tau0 - gamma * (t_b[k] - t_b[0]))  # clock −τ_n + γ_n (t − t_b) continues
+    # the reference state at t_ref, carried to every t_b in steps of 30 min (forwards and backwards)
+    states = {t_ref: (r, v)}
+    for direction in (1.0, -1.0):
+        t_k, (r_k, v_k) = t_ref, states[t_ref]
+        for t_next in sorted((t for t in t_b if (t - t_ref) * direction > 0), key=lambda t: direction * t):
+            r_k, v_k, _ = glo.integrate(r_k, v_k, a_ls, np.full(n, t_next - t_k))
+            states[float(t_next)], t_k = (r_k, v_k), t_next
+    rows_r = [states[float(t)][0] for t in t_b]
+    rows_v = [states[float(t)][1] for t in t_b]
+    rows_tau = [tau0 - gamma * (t - t_ref) for t in t_b]  # clock −τ_n + γ_n (t − t_b) continues
     m = len(t_b)
     return {
         "prn": np.tile(np.arange(1, n + 1), m), "glo_freq": np.tile(np.array(GLONASS_FREQ[:n], dtype=np.int8), m),

@@ -28,7 +28,7 @@ were added, so GPS-only scenarios reproduce bit for bit.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +47,7 @@ from insgnss_cli.gnss.ephemeris import (
 from insgnss_cli.gnss.signals import DEFAULT_SIGNAL, carrier_frequency_hz
 from insgnss_cli.nav import earth
 from insgnss_cli.schema import SYSTEMS
+from insgnss_cli.simulate.atmosphere import Atmosphere
 
 F_L1 = carrier_frequency_hz(SYSTEMS["GPS"], b"C1C")
 
@@ -73,6 +74,8 @@ class ErrorModel:
     adr_sigma_cycles: float = 0.01
     multipath_sigma_m: float = 0.5
     multipath_tau_s: float = 15.0
+    phase_multipath_alpha: float = 0.0  # reflected/direct amplitude at zenith (÷ sin el, ≤ 0.9); 0 = none
+    reflector_height_m: float = 1.5
     cn0_zenith_dbhz: float = 50.0
     cn0_horizon_dbhz: float = 36.0
     cn0_sigma_dbhz: float = 1.0
@@ -94,6 +97,33 @@ class Visibility:
     outages: tuple[tuple[float, float], ...] = ()  # (t_start, t_end)
 
 
+@dataclass(frozen=True)
+class Slip:
+    """A cycle slip to inject: at the first tracked epoch with time tag ≥ ``t_tag`` (GPS s) the phase
+    L (= −ADR) of (system code, prn, signal) jumps by ``cycles``; half-integer cycles: half-cycle slip,
+    parity unknown for ``parity_unknown_s``, then the receiver adds the half cycle (L +0.5)."""
+
+    t_tag: float
+    system: int
+    prn: int
+    signal: bytes
+    cycles: float
+    parity_unknown_s: float = 6.0
+
+
+@dataclass(frozen=True)
+class RandomSlips:
+    """Poisson slips per tracked satellite-signal arc (rate per hour), sizes uniform in ±[1, max_cycles]."""
+
+    rate_per_h: float = 0.0
+    max_cycles: int = 20
+    half_cycle_fraction: float = 0.0
+    parity_unknown_s: float = 6.0
+
+
+SLIP_COLUMNS = ("t", "system", "prn", "signal", "cycles", "half_cycle", "t_parity_known")
+
+
 @dataclass
 class SimulatedGnss:
     """Observation columns (``gnss/obs`` names) and the truth behind them."""
@@ -104,6 +134,10 @@ class SimulatedGnss:
     clock_drift_m_s: np.ndarray
     t_true: np.ndarray
     extras: dict[str, np.ndarray] = field(default_factory=dict)  # per obs row: el, az, iono_m, tropo_m, multipath_m
+    # slips present in the data (SLIP_COLUMNS: time tag of the slip epoch, the size in cycles of L,
+    # half_cycle, time tag from which the receiver added the half cycle); requested slips not injected
+    slips: dict[str, np.ndarray] = field(default_factory=dict)
+    slips_not_injected: list[Slip] = field(default_factory=list)
 
 
 def simulate_clock(t: np.ndarray, model: ClockModel, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -191,9 +225,11 @@ def simulate_observations(
     iono_beta: np.ndarray | None = None,
     glonass_eph: Mapping[str, np.ndarray] | None = None,
     isb_m: Mapping[int, float] | None = None,
+    **extra,
 ) -> SimulatedGnss:
     """Observations at receiver time tags ``t_tag``: simulates the receiver clock, then
-    :func:`observations` at the true reception times ``t = t_tag − dt_r``.
+    :func:`observations` at the true reception times ``t = t_tag − dt_r`` (``extra``: its
+    atmosphere, slips, random_slips, aux_rng arguments).
 
     ``antenna_at(t) -> (r_e (E,3), v_e (E,3))`` gives the true antenna position and velocity at
     true GPS times ``t``.
@@ -203,7 +239,7 @@ def simulate_observations(
     t_true = t_tag - bias / C_LIGHT
     r_rx, v_rx = antenna_at(t_true)
     return observations(eph, t_true, r_rx, v_rx, bias, drift, rng, errors, visibility, signals, iono_alpha,
-                        iono_beta, t_tag=t_tag, glonass_eph=glonass_eph, isb_m=isb_m)
+                        iono_beta, t_tag=t_tag, glonass_eph=glonass_eph, isb_m=isb_m, **extra)
 
 
 def observations(
@@ -223,6 +259,10 @@ def observations(
     t_tag: np.ndarray | None = None,
     glonass_eph: Mapping[str, np.ndarray] | None = None,
     isb_m: Mapping[int, float] | None = None,
+    atmosphere: Atmosphere | None = None,
+    slips: Sequence[Slip] = (),
+    random_slips: RandomSlips = RandomSlips(),
+    aux_rng: np.random.Generator | None = None,
 ) -> SimulatedGnss:
     """Observations of every satellite of ``eph`` (Keplerian systems) and ``glonass_eph`` for a
     receiver at r_rx/v_rx (E, 3) at true GPS times ``t_true`` with clock c·dt_r =
@@ -231,7 +271,12 @@ def observations(
     ``signals``: see :func:`signals_by_system`; ``isb_m``: the receiver's inter-system bias per
     system code (m, added to that system's code and phase; GPS is the reference, 0).
     Error-free by default (``errors=None``); time tags default to t_true + dt_r.
+    ``atmosphere``: the scenario's spatial iono/tropo structure added to Klobuchar/Saastamoinen
+    (``simulate/atmosphere.py``); ``slips``/``random_slips``: cycle slips to inject; ``aux_rng``
+    draws what the former model did not have (phase multipath, random slips), so that ``rng``'s
+    draws, and without them the data, are unchanged.
     """
+    aux_rng = aux_rng if aux_rng is not None else np.random.default_rng(7202)
     rng = rng if rng is not None else np.random.default_rng(0)
     errors = errors if errors is not None else ErrorModel.error_free()
     t_true = np.asarray(t_true, dtype=float)
@@ -298,6 +343,11 @@ def observations(
     iono_l1 = corr.klobuchar_delay(lat[ep], lon[ep], el, az, t_true[ep], iono_alpha, iono_beta) if errors.iono \
         else np.zeros(len(ep))  # fmt: skip
     tropo = corr.tropo_delay(lat[ep], h[ep], el) if errors.tropo else np.zeros(len(ep))
+    if atmosphere is not None:
+        if errors.iono:
+            iono_l1 = iono_l1 + atmosphere.iono_l1_m(lat[ep], lon[ep], el, az, t_true[ep])
+        if errors.tropo:
+            tropo = tropo + atmosphere.tropo_m(lat[ep], lon[ep], el, t_true[ep])
     sat_key = system.astype(np.int64) * 1000 + prn
     mp = _gauss_markov_rows(sat_key, t_true[ep], errors.multipath_sigma_m / sin_el, errors.multipath_tau_s, rng)
     isb = np.zeros(len(ep))
@@ -311,6 +361,11 @@ def observations(
     rows = {k: [] for k in ("epoch", "t", "system", "prn", "glo_freq", "signal", "psr", "psr_std", "doppler", "adr",
                             "adr_std", "cn0", "locktime", "status")}  # fmt: skip
     lock = _lock_times(sat_key, ep, keep, t_true[ep])
+    arc = _arc_ids(sat_key, ep, keep)
+    mp_phase0 = aux_rng.uniform(0.0, 2.0 * np.pi, len(sats)) if errors.phase_multipath_alpha > 0 else None
+    applied: list[dict] = []
+    wanted = sorted(slips, key=lambda s: s.t_tag)
+    injected: set[int] = set()
     present = [int(x) for x in np.unique(system)]
     for sysc, sigs in signals_by_system(signals, present).items():
         in_sys = system == sysc
@@ -328,15 +383,33 @@ def observations(
             psr = base + iono + tropo[sel] + mp[sel] + errors.psr_sigma_m / s_el * rng.standard_normal(m)
             dop = -(rate[sel] + drift[ep[sel]]) / lam + errors.doppler_sigma_m_s / s_el / lam * rng.standard_normal(m)
             adr = -(base - iono + tropo[sel]) / lam - n_amb + errors.adr_sigma_cycles / s_el * rng.standard_normal(m)
+            if mp_phase0 is not None:  # L + m_Φ, ADR − m_Φ
+                sat_index = np.searchsorted(sats[:, 0] * 1000 + sats[:, 1], sat_key[sel])
+                adr = adr - _phase_multipath_cycles(s_el, lam, mp_phase0[sat_index], errors)
+            lock_s = np.array(lock[sel], dtype=float)
+            parity = np.ones(m, dtype=bool)
+            half_added = np.zeros(m, dtype=bool)
+            todo = [(i, s) for i, s in enumerate(wanted) if s.system == sysc and s.signal == sig]
+            todo += [(-1, s) for s in _random_slips(random_slips, sysc, sig, prn[sel], arc[sel], keep[sel],
+                                                   t_tag[ep[sel]], aux_rng)]
+            for i, slip in sorted(todo, key=lambda x: x[1].t_tag):
+                done = _inject(slip, prn[sel], arc[sel], keep[sel], t_tag[ep[sel]], t_true[ep[sel]], adr, lock_s,
+                               parity, half_added)
+                if done is not None:
+                    applied.append(done)
+                    injected.add(i)
             cn0 = errors.cn0_horizon_dbhz + (errors.cn0_zenith_dbhz - errors.cn0_horizon_dbhz) * s_el
             cn0 = cn0 + errors.cn0_sigma_dbhz * rng.standard_normal(m)
             status = _status(system[sel], prn[sel], sig)
+            status = np.where(parity, status, status & ~np.uint32(1 << 11))  # parity known (bit 11)
+            status = np.where(half_added, status | np.uint32(1 << 28), status).astype(np.uint32)  # half cycle added
             kp = keep[sel]
             for name, val in (("epoch", ep[sel]), ("t", t_tag[ep[sel]]), ("system", system[sel]), ("prn", prn[sel]),
                               ("glo_freq", glo_freq[sel]), ("signal", np.full(m, sig, dtype="S8")), ("psr", psr),
                               ("psr_std", np.maximum(errors.psr_sigma_m, 0.02) / s_el), ("doppler", dop),
                               ("adr", adr), ("adr_std", np.full(m, max(errors.adr_sigma_cycles, 0.002))),
-                              ("cn0", cn0), ("locktime", lock[sel]), ("status", status), ("el", el[sel]),
+                              ("cn0", cn0), ("locktime", lock_s), ("status", status), ("parity_known", parity),
+                              ("half_cycle_added", half_added), ("el", el[sel]),
                               ("az", az[sel]), ("iono_m", iono), ("tropo_m", tropo[sel]),
                               ("multipath_m", mp[sel])):  # fmt: skip
                 rows.setdefault(name, []).append(np.broadcast_to(val, (m,))[kp])
@@ -347,7 +420,69 @@ def observations(
     extras = {k: cols.pop(k) for k in ("el", "az", "iono_m", "tropo_m", "multipath_m")}
     counts = np.bincount(cols["epoch"], minlength=n_ep)
     epochs = {"t": t_tag, "offset": np.concatenate(([0], np.cumsum(counts)[:-1])), "count": counts}
-    return SimulatedGnss(cols, epochs, bias, drift, t_true, extras)
+    slip_cols = {k: np.array([a[k] for a in applied]) for k in SLIP_COLUMNS} if applied else \
+        {k: np.zeros(0) for k in SLIP_COLUMNS}  # fmt: skip
+    if applied:
+        order = np.lexsort((slip_cols["prn"], slip_cols["system"], slip_cols["t"]))
+        slip_cols = {k: v[order] for k, v in slip_cols.items()}
+    slip_cols["signal"] = slip_cols["signal"].astype("S8")
+    missed = [s for i, s in enumerate(wanted) if i not in injected]
+    return SimulatedGnss(cols, epochs, bias, drift, t_true, extras, slip_cols, missed)
+
+
+def _phase_multipath_cycles(sin_el: np.ndarray, lam: float | np.ndarray, phase0: np.ndarray,
+                            errors: ErrorModel) -> np.ndarray:
+    """Carrier-phase multipath (cycles) of one specular reflector below the antenna: reflected/direct
+    amplitude α = min(α_zenith / sin el, 0.9), relative phase θ = 2π·2h·sin(el)/λ + θ0, error
+    atan2(α sin θ, 1 + α cos θ)/2π, bounded by arcsin(α)/2π < λ/4 (Georgiadou & Kleusberg 1988)."""
+    alpha = np.minimum(errors.phase_multipath_alpha / sin_el, 0.9)
+    theta = 2.0 * np.pi * 2.0 * errors.reflector_height_m * sin_el / lam + phase0
+    return np.arctan2(alpha * np.sin(theta), 1.0 + alpha * np.cos(theta)) / (2.0 * np.pi)
+
+
+def _random_slips(cfg: RandomSlips, system: int, signal: bytes, prn: np.ndarray, arc: np.ndarray,
+                  keep: np.ndarray, t_tag: np.ndarray, rng: np.random.Generator) -> list[Slip]:
+    """Poisson slips (rate per hour) on every tracked arc of one signal, after the arc's first epoch."""
+    out: list[Slip] = []
+    if cfg.rate_per_h <= 0:
+        return out
+    for a in np.unique(arc[keep]):
+        rows = np.flatnonzero(keep & (arc == a))
+        t_a, t_b = float(t_tag[rows[0]]), float(t_tag[rows[-1]])
+        for _ in range(rng.poisson(cfg.rate_per_h * (t_b - t_a) / 3600.0)):
+            size = float(rng.integers(1, cfg.max_cycles + 1) * rng.choice((-1, 1)))
+            if rng.random() < cfg.half_cycle_fraction:
+                size -= 0.5 * np.sign(size)
+            out.append(Slip(float(rng.uniform(t_a + 1e-3, t_b)), system, int(prn[rows[0]]), signal, size,
+                            cfg.parity_unknown_s))
+    return out
+
+
+def _inject(slip: Slip, prn: np.ndarray, arc: np.ndarray, keep: np.ndarray, t_tag: np.ndarray, t_true: np.ndarray,
+            adr: np.ndarray, lock: np.ndarray, parity: np.ndarray, half_added: np.ndarray) -> dict | None:
+    """Apply one slip to a signal's rows in place (ADR, lock time, parity and half-cycle flags); its
+    record (SLIP_COLUMNS), or None when the satellite is not tracked then. A slip needs an epoch of
+    the arc before it: at an arc's first epoch (a new lock, lock time 0) it moves to the next one."""
+    rows = np.flatnonzero(keep & (prn == slip.prn) & (t_tag >= slip.t_tag - 1e-6) & (lock > 0))
+    if not len(rows):
+        return None
+    r0 = rows[0]
+    after = rows[arc[rows] == arc[r0]]
+    adr[after] -= slip.cycles
+    lock[after] = t_true[after] - t_true[r0]
+    half_added[after] = False  # a new lock: the receiver's half-cycle decision starts over
+    half = (2 * slip.cycles) % 2 == 1
+    t_fix = np.nan
+    if half:
+        unknown = after[t_tag[after] < t_tag[r0] + slip.parity_unknown_s - 1e-6]
+        fixed = after[t_tag[after] >= t_tag[r0] + slip.parity_unknown_s - 1e-6]
+        parity[unknown] = False
+        adr[fixed] -= 0.5  # the receiver adds the half cycle once the parity is known: L + 0.5
+        half_added[fixed] = True
+        if len(fixed):
+            t_fix = float(t_tag[fixed[0]])
+    return {"t": float(t_tag[r0]), "system": slip.system, "prn": slip.prn, "signal": slip.signal,
+            "cycles": float(slip.cycles), "half_cycle": bool(half), "t_parity_known": t_fix}
 
 
 def _eph_rows(eph: Mapping[str, np.ndarray] | None, idx: np.ndarray) -> dict[str, np.ndarray]:
@@ -393,6 +528,22 @@ def _lock_times(sat_key: np.ndarray, ep: np.ndarray, keep: np.ndarray, t: np.nda
                 start = t[r]
             lock[r] = t[r] - start
     return lock
+
+
+def _arc_ids(sat_key: np.ndarray, ep: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """A number per continuous tracking arc of a satellite (−1 where not tracked), as in :func:`_lock_times`."""
+    arc = np.full(len(ep), -1, dtype=np.int64)
+    count = 0
+    for key in np.unique(sat_key):
+        rows = np.flatnonzero(sat_key == key)
+        prev_ep, prev_kept = None, False
+        for r in rows:
+            if keep[r]:
+                if not prev_kept or ep[r] != prev_ep + 1:
+                    count += 1
+                arc[r] = count
+            prev_ep, prev_kept = ep[r], bool(keep[r])
+    return arc
 
 
 def _ambiguities(sat_key: np.ndarray, ep: np.ndarray, keep: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -6,7 +6,8 @@ digits). Conventions (the reader's, see its docstring):
 
 * every signal of a system gets its four observables ``C L D S`` + band + attribute in
   ``SYS / # / OBS TYPES`` (order of first appearance), empty fields blank;
-* RINEX phase = − ``adr``; phase LLI bit 0 when ``phase_lock`` is False, bit 1 when
+* RINEX phase = − ``adr``; phase LLI bit 0 when ``phase_lock`` is False or the lock time
+  restarted since the signal's previous epoch (a slip or a re-acquisition), bit 1 when
   ``parity_known`` is False; ``psr`` NaN (no code) leaves the C field blank;
 * epochs are written in GPS time; PRNs back to RINEX numbers (SBAS − 100, QZSS − 192);
   ``GLONASS SLOT / FRQ #`` from the rows' ``glo_freq``;
@@ -152,7 +153,8 @@ def write_rinex_obs(path: Path, obs: Mapping, epochs: Mapping, header: dict | No
     key = (epoch.astype(np.int64) << 12 | rank << 8 | np.clip(sat, 0, 255))[known]
     line_key, line_of = np.unique(key, return_inverse=True)
     kr = np.flatnonzero(known)
-    lli = np.where(np.isfinite(adr) & ~phase_lock, 1, 0) + np.where(np.isfinite(adr) & ~parity, 2, 0)
+    slip = _lock_restarted(system, prn, signal, epoch, ep_t, _col(obs, "locktime"), rows)
+    lli = np.where(np.isfinite(adr) & (~phase_lock | slip), 1, 0) + np.where(np.isfinite(adr) & ~parity, 2, 0)
     line_bytes: list[bytes] = [b""] * len(line_key)
     line_rank = (line_key >> 8) & 15
     for c in _SYS_ORDER:
@@ -211,6 +213,27 @@ def write_rinex_obs(path: Path, obs: Mapping, epochs: Mapping, header: dict | No
         out.extend(line_bytes[starts[e] : ends[e]])
     _replace(path, b"".join(out))
     return stats
+
+
+def _lock_restarted(system: np.ndarray, prn: np.ndarray, signal: np.ndarray, epoch: np.ndarray, ep_t: np.ndarray,
+                    locktime: np.ndarray | None, rows: np.ndarray) -> np.ndarray:
+    """Rows whose lock time grew less than the time since the signal's previous row: the receiver lost
+    lock in between (a slip or a re-acquisition), RINEX LLI bit 0 — the rule of RTKLIB's NovAtel
+    decoder (novatel.c, decode_rangeb: lockt − lockt_prev + 0.05 ≤ Δt). False without lock times."""
+    out = np.zeros(len(rows), dtype=bool)
+    if locktime is None or not len(rows):
+        return out
+    lock = np.asarray(locktime, dtype=np.float64)[rows]
+    t = ep_t[epoch]
+    order = np.lexsort((t, signal, prn, system))
+    same = np.zeros(len(rows), dtype=bool)
+    s_o, p_o, g_o = system[order], prn[order], signal[order]
+    same[1:] = (s_o[1:] == s_o[:-1]) & (p_o[1:] == p_o[:-1]) & (g_o[1:] == g_o[:-1])
+    d_lock = np.diff(lock[order], prepend=np.nan)
+    d_t = np.diff(t[order], prepend=np.nan)
+    restarted = same & np.isfinite(d_lock) & (d_lock + 0.05 <= d_t)
+    out[order] = restarted
+    return out
 
 
 def _obs_header(h: dict, types: dict[str, list[str]], slots: dict[int, int], ep_t: np.ndarray) -> str:

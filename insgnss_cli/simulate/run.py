@@ -11,7 +11,13 @@ Writes into the output folder:
   navigation files (``outputs.rinex``, default on): every system's observations, Keplerian
   ephemerides (GPS, Galileo, BeiDou), GLONASS state vectors and the Klobuchar parameters;
 * ``trial.h5`` — the logs above converted by the same code path as ``insgnss convert``;
-* ``scenario.yaml`` — the scenario as run.
+* ``scenario.yaml`` — the scenario as run;
+* with a ``base:`` block, a static base station seeing the same satellites through the same
+  atmosphere (``simulate/atmosphere.py``) with its own clock, noise, multipath, slips and gaps:
+  ``base.gps`` (GPSEPHEM, IONUTC and RANGE, the receiver's encoder), ``base.obs`` (RINEX 3.04, the
+  receiver's writer), in ``trial.h5`` ``/base/obs``, ``/base/epochs`` (base.gps decoded as the
+  rover's log is) and ``/base/position`` (source ``given``), in ``truth.h5`` ``/truth/base``.
+  ``truth.h5`` ``/truth/slips`` lists every injected cycle slip of both receivers.
 
 Other systems than GPS (``gnss.systems``): RANGE carries their observations (channel-status
 system and signal bits, GLONASS PRN = slot + 37 and frequency number + 7 as OEM7 logs them), but
@@ -42,8 +48,9 @@ from insgnss_cli.decode import adis
 from insgnss_cli.gnss import corrections as corr
 from insgnss_cli.gnss.ephemeris import nominal_gps_ephemeris
 from insgnss_cli.gnss.spp import SppConfig, has_fix, spp_batch
-from insgnss_cli.schema import SYSTEMS, Group, make_group
-from insgnss_cli.simulate import constellations
+from insgnss_cli.schema import SYSTEM_NAMES, SYSTEMS, Group, make_group
+from insgnss_cli.simulate import atmosphere as sim_atmosphere
+from insgnss_cli.simulate import broadcast, constellations
 from insgnss_cli.simulate import gnss as sim_gnss
 from insgnss_cli.simulate import imu as sim_imu
 from insgnss_cli.simulate import scenario as scenario_mod
@@ -61,12 +68,22 @@ class Simulation:
     dtheta_b: np.ndarray
     dvel_b: np.ndarray
     imu_errors: sim_imu.ImuErrors
-    eph: dict[str, np.ndarray]
+    eph: dict[str, np.ndarray]  # the broadcast sets (logged, in trial.h5, used by the SPP)
     gnss: sim_gnss.SimulatedGnss
     spp: dict[str, np.ndarray]
     alpha: np.ndarray
     beta: np.ndarray
     glonass_eph: dict[str, np.ndarray] | None = None  # gnss/glonass_ephemeris columns (GLONASS simulated)
+    base: BaseStation | None = None
+    eph_reference: dict[str, np.ndarray] | None = None  # the rows defining the simulated Keplerian orbits
+
+
+@dataclass
+class BaseStation:
+    """The simulated base station: its antenna position (ECEF m, the truth and the 'given' one) and data."""
+
+    r_e: np.ndarray
+    gnss: sim_gnss.SimulatedGnss
 
 
 def truth_for(sc: Scenario, base_dir: Path) -> Truth:
@@ -130,32 +147,117 @@ def simulate(sc: Scenario, base_dir: Path = Path(".")) -> Simulation:
     dtheta, dvel, errors = sim_imu.simulate_imu(truth, model, rng)
 
     t0, t1 = float(truth.t[0]), float(truth.t[-1])
-    span_h = (t1 - t0) / 3600.0
-    t_oe = 16.0 * round((t0 + t1) / 2.0 / 16.0)
-    fit_h = max(4.0, 2.0 * math.ceil(span_h))
+    t_oe = 16.0 * round((t0 + t1) / 2.0 / 16.0)  # the reference orbit (simulate/broadcast.py)
     eph = nominal_gps_ephemeris(t_oe, sc.gnss.constellation.planes, sc.gnss.constellation.per_plane,
-                                sc.gnss.constellation.seed, fit_interval_h=fit_h)
-    eph, glonass_eph = broadcast_tables(sc, eph, t0, t1, fit_h)
+                                sc.gnss.constellation.seed)
+    t_tags = _time_tags(t0, t1, sc.gnss.rate_hz)
+    t_first = min(float(t_tags[0]), t0 + 1.0 / sc.base.rate_hz) if sc.base is not None else float(t_tags[0])
+    # the orbits are those of the reference rows; the broadcast sets re-express them exactly (logged, used by SPP)
+    eph_truth, glonass_eph = broadcast_tables(sc, eph, t0, t1, t_first)
+    eph = broadcast.broadcast_sets(eph_truth, t_first, t1)
     err = sc.gnss.errors
-    errors_model = sim_gnss.ErrorModel(iono=err.iono, tropo=err.tropo, psr_sigma_m=err.psr_sigma_m,
-                                       doppler_sigma_m_s=err.doppler_sigma_m_s, adr_sigma_cycles=err.adr_sigma_cycles,
-                                       multipath_sigma_m=err.multipath_sigma_m, multipath_tau_s=err.multipath_tau_s)
-    c = sc.gnss.clock
-    clock = sim_gnss.ClockModel(c.bias0_m, c.drift0_m_s, c.bias_noise_m_rt_s, c.drift_noise_m_s_rt_s, c.ms_steps)
-    step = 1.0 / sc.gnss.rate_hz
-    t_tags = t0 + step * np.arange(1, int(math.floor((t1 - t0) / step + 1e-9)) + 1)
-    t_tags = t_tags[t_tags <= t1 - 0.01]
+    errors_model = _error_model(err, err)
+    clock = _clock_model(sc.gnss.clock)
     alpha, beta = corr.KLOBUCHAR_DEFAULT_ALPHA, corr.KLOBUCHAR_DEFAULT_BETA
+    atm = sim_atmosphere.from_config(err.atmosphere, sc.base is not None, float(truth.lat[0]), float(truth.lon[0]),
+                                     t0, sc.seed)
     obs = sim_gnss.simulate_observations(
-        eph, t_tags, antenna_track(truth, np.asarray(sc.gnss.lever_arm_m)), rng, errors_model, clock,
+        eph_truth, t_tags, antenna_track(truth, np.asarray(sc.gnss.lever_arm_m)), rng, errors_model, clock,
         _visibility(sc, t0), _signals(sc), alpha, beta, glonass_eph=glonass_eph,
         isb_m={SYSTEMS[k]: v for k, v in sc.gnss.isb_m.items() if k in sc.gnss.systems} or None,
+        atmosphere=atm, slips=_slips(sc.gnss.slips, t0), random_slips=_random_slips(sc.gnss.random_slips),
+        aux_rng=np.random.default_rng([sc.seed, 7202]),
     )
     # BESTPOS/BESTVEL σ's as a receiver reports them: from the simulated code noise + multipath
     sigma_z = max(math.hypot(err.psr_sigma_m, err.multipath_sigma_m), 0.1)
     spp_cfg = SppConfig(sigma_zenith_m=sigma_z, sigma_doppler_zenith_m_s=max(err.doppler_sigma_m_s, 0.01))
     spp = spp_batch(obs.obs, obs.epochs, eph, alpha, beta, config=spp_cfg, glonass_eph=glonass_eph).columns
-    return Simulation(truth, dtheta, dvel, errors, eph, obs, spp, alpha, beta, glonass_eph)
+    base = simulate_base(sc, truth, eph_truth, glonass_eph, atm, alpha, beta) if sc.base is not None else None
+    return Simulation(truth, dtheta, dvel, errors, eph, obs, spp, alpha, beta, glonass_eph, base, eph_truth)
+
+
+def _error_model(rcv: scenario_mod.ReceiverErrorsCfg, world: scenario_mod.GnssErrorsCfg) -> sim_gnss.ErrorModel:
+    """A receiver's error model: its own noise and multipath, the scenario's iono/tropo switches."""
+    return sim_gnss.ErrorModel(iono=world.iono, tropo=world.tropo, psr_sigma_m=rcv.psr_sigma_m,
+                               doppler_sigma_m_s=rcv.doppler_sigma_m_s, adr_sigma_cycles=rcv.adr_sigma_cycles,
+                               multipath_sigma_m=rcv.multipath_sigma_m, multipath_tau_s=rcv.multipath_tau_s,
+                               phase_multipath_alpha=rcv.phase_multipath_alpha,
+                               reflector_height_m=rcv.reflector_height_m)
+
+
+def _clock_model(c: scenario_mod.ClockCfg) -> sim_gnss.ClockModel:
+    return sim_gnss.ClockModel(c.bias0_m, c.drift0_m_s, c.bias_noise_m_rt_s, c.drift_noise_m_s_rt_s, c.ms_steps)
+
+
+def _time_tags(t0: float, t1: float, rate_hz: float) -> np.ndarray:
+    """Receiver epochs every 1/rate after the trajectory's start, up to its end."""
+    step = 1.0 / rate_hz
+    t_tags = t0 + step * np.arange(1, int(math.floor((t1 - t0) / step + 1e-9)) + 1)
+    return t_tags[t_tags <= t1 - 0.01]
+
+
+def _slips(slips: list[scenario_mod.SlipCfg], t0: float) -> list[sim_gnss.Slip]:
+    from insgnss_cli.gnss.signals import NOVATEL_TO_RINEX
+
+    return [sim_gnss.Slip(t0 + s.t_s, SYSTEMS[s.system], s.prn,
+                          NOVATEL_TO_RINEX.get((SYSTEMS[s.system], s.signal), s.signal).encode(), s.cycles,
+                          s.parity_unknown_s) for s in slips]  # fmt: skip
+
+
+def _random_slips(r: scenario_mod.RandomSlipsCfg) -> sim_gnss.RandomSlips:
+    return sim_gnss.RandomSlips(r.rate_per_h, r.max_cycles, r.half_cycle_fraction, r.parity_unknown_s)
+
+
+def base_position(b: scenario_mod.BaseCfg, truth: Truth) -> np.ndarray:
+    """The base antenna's ECEF position (m) from its scenario block."""
+    from insgnss_cli.nav import earth
+
+    if b.ecef_m is not None:
+        return np.asarray(b.ecef_m, dtype=float)
+    if b.offset_enu_km is not None:  # in the tangent plane at the drive's first truth position
+        C_l_e = earth.C_e_l(float(truth.lat[0]), float(truth.lon[0])).T
+        return truth.r_e[0] + C_l_e @ (1e3 * np.asarray(b.offset_enu_km, dtype=float))
+    return np.asarray(earth.geodetic_to_ecef(b.lat_deg * DEG, b.lon_deg * DEG, b.h_m), dtype=float).reshape(3)
+
+
+def simulate_base(sc: Scenario, truth: Truth, eph: dict, glonass_eph: dict | None, atm, alpha, beta) -> BaseStation:
+    """The base station's observations: the rover's satellites, ephemerides and atmosphere; its own
+    clock, noise, multipath, mask, slips and random streams; epochs inside ``base.gaps`` removed (every
+    satellite is re-acquired after a gap: new ambiguity, lock time from 0)."""
+    b = sc.base
+    t0, t1 = float(truth.t[0]), float(truth.t[-1])
+    r_b = base_position(b, truth)
+
+    def antenna_at(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.tile(r_b, (len(t), 1)), np.zeros((len(t), 3))
+
+    vis = sim_gnss.Visibility(mask_rad=b.mask_deg * DEG, outages=tuple((t0 + g0, t0 + g1) for g0, g1 in b.gaps))
+    g = sim_gnss.simulate_observations(
+        eph, _time_tags(t0, t1, b.rate_hz), antenna_at, np.random.default_rng([sc.seed, 7203]),
+        _error_model(b.errors, sc.gnss.errors), _clock_model(b.clock), vis, _signals(sc), alpha, beta,
+        glonass_eph=glonass_eph, isb_m={SYSTEMS[k]: v for k, v in b.isb_m.items() if k in sc.gnss.systems} or None,
+        atmosphere=atm, slips=_slips(b.slips, t0), random_slips=_random_slips(b.random_slips),
+        aux_rng=np.random.default_rng([sc.seed, 7204]),
+    )
+    in_gap = np.zeros(len(g.epochs["t"]), dtype=bool)
+    for g0, g1 in vis.outages:
+        in_gap |= (g.t_true >= g0) & (g.t_true < g1)
+    return BaseStation(r_b, drop_epochs(g, in_gap))
+
+
+def drop_epochs(g: sim_gnss.SimulatedGnss, drop: np.ndarray) -> sim_gnss.SimulatedGnss:
+    """The observations without the epochs ``drop`` (no data at all there, as a receiver that logged nothing)."""
+    keep_ep = np.flatnonzero(~drop)
+    new_index = np.full(len(drop), -1, dtype=np.int64)
+    new_index[keep_ep] = np.arange(len(keep_ep))
+    rows = ~drop[g.obs["epoch"]]
+    obs = {k: v[rows] for k, v in g.obs.items()}
+    obs["epoch"] = new_index[obs["epoch"]].astype(g.obs["epoch"].dtype)
+    counts = g.epochs["count"][keep_ep]
+    epochs = {"t": g.epochs["t"][keep_ep], "offset": np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int64),
+              "count": counts}
+    return sim_gnss.SimulatedGnss(obs, epochs, g.clock_bias_m[keep_ep], g.clock_drift_m_s[keep_ep], g.t_true[keep_ep],
+                                  {k: v[rows] for k, v in g.extras.items()}, g.slips, g.slips_not_injected)
 
 
 def _signals(sc: Scenario):
@@ -168,10 +270,13 @@ def _signals(sc: Scenario):
 _SYSTEM_SEEDS = {"GALILEO": 2, "BEIDOU": 4, "GLONASS": 3}
 
 
-def broadcast_tables(sc: Scenario, gps_eph: dict[str, np.ndarray], t0: float, t1: float, fit_h: float = 4.0
-                     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray] | None]:
-    """The Keplerian table of the scenario's systems (GPS rows first, unchanged when GPS only) and
-    the GLONASS table (None without GLONASS); see ``simulate/constellations.py``."""
+def broadcast_tables(sc: Scenario, gps_eph: dict[str, np.ndarray], t0: float, t1: float,
+                     t_first: float | None = None) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray] | None]:
+    """The reference Keplerian rows of the scenario's systems, one per satellite with t_oe in the middle of
+    the trajectory [t0, t1] (GPS rows first, unchanged when GPS only; the orbits of the simulation,
+    ``simulate/broadcast.py`` issues the broadcast sets from them), and the GLONASS table serving the
+    epochs from ``t_first`` (default t0) to t1 (None without GLONASS); see ``simulate/constellations.py``."""
+    t_first = t0 if t_first is None else t_first
     systems = sc.gnss.systems
     t_mid = (t0 + t1) / 2.0
 
@@ -185,9 +290,8 @@ def broadcast_tables(sc: Scenario, gps_eph: dict[str, np.ndarray], t0: float, t1
         tables.append(constellations.galileo_ephemeris(t_mid, c.planes, c.per_plane, c.phasing, seed))
     if "BEIDOU" in systems:
         c, seed = cfg("BEIDOU")
-        tables.append(constellations.beidou_ephemeris(t_mid, c.planes, c.per_plane, c.phasing, c.igso, c.geo, seed))
-    for t in tables[1:] if "GPS" in systems else tables:
-        t["fit_interval_h"] = np.full(len(t["prn"]), fit_h)
+        tables.append(broadcast.make_geo_exact(
+            constellations.beidou_ephemeris(t_mid, c.planes, c.per_plane, c.phasing, c.igso, c.geo, seed)))
     if tables:
         eph = constellations.concat_tables(tables)
     else:
@@ -195,33 +299,50 @@ def broadcast_tables(sc: Scenario, gps_eph: dict[str, np.ndarray], t0: float, t1
     geph = None
     if "GLONASS" in systems:
         c, seed = cfg("GLONASS")
-        geph = constellations.glonass_ephemeris(t0, t1, c.planes, c.per_plane, c.phasing, seed)
+        geph = constellations.glonass_ephemeris(t0, t1, c.planes, c.per_plane, c.phasing, seed, t_first=t_first)
     return eph, geph
 
 
 def write_receiver_log(path: Path, sim: Simulation) -> dict[str, int]:
-    """GPSEPHEM + IONUTC once, then RANGE and (where SPP has a fix) BESTPOS/BESTVEL per epoch."""
-    o, ep = sim.gnss.obs, sim.gnss.epochs
+    """The rover's log: see :func:`write_range_log`, with BESTPOS/BESTVEL where the SPP has a fix."""
+    return write_range_log(path, sim.gnss, sim, sim.spp)
+
+
+def write_range_log(path: Path, g: sim_gnss.SimulatedGnss, sim: Simulation, spp: dict | None = None
+                    ) -> dict[str, int]:
+    """GPSEPHEM + IONUTC once, then RANGE and (where ``spp`` has a fix) BESTPOS/BESTVEL per epoch."""
+    o, ep = g.obs, g.epochs
     with open(path, "wb") as f:
         w = NovatelWriter(f)
         t_first = float(ep["t"][0]) - 0.5
         eph = sim.eph
-        for i in np.flatnonzero(np.asarray(eph["system"]) == SYSTEMS["GPS"]):  # GPSEPHEM: GPS only
-            w.gpsephem(t_first, {k: v[i] for k, v in eph.items()})
+        gps = np.flatnonzero(np.asarray(eph["system"]) == SYSTEMS["GPS"])  # GPSEPHEM: GPS only
+        gps = gps[np.argsort(np.asarray(eph["t_oe"])[gps], kind="stable")]
+        t_oe = np.asarray(eph["t_oe"])[gps]
+
+        def ephemerides_until(t: float, done: int) -> int:
+            """GPSEPHEM of the sets issued by t (at t_first: every set already valid), as a receiver logs them."""
+            upto = int(np.searchsorted(t_oe, t, side="right"))
+            for i in gps[done:upto]:
+                w.gpsephem(max(t, t_first), {k: v[i] for k, v in eph.items()})
+            return max(upto, done)
+
+        written = ephemerides_until(t_first, 0)
         w.ionutc(t_first, list(sim.alpha), list(sim.beta), int(t_first // 604800))
-        fix = has_fix(sim.spp["status"])
+        fix = has_fix(spp["status"]) if spp is not None else np.zeros(len(ep["t"]), dtype=bool)
         # OEM7 RANGE: GLONASS PRN = slot + 37 and frequency channel k + 7 (0 for the other systems)
         glo = np.asarray(o["system"]) == SYSTEMS["GLONASS"]
         glo_prn = np.where(glo, 37, 0)
         glo_freq = np.where(glo, np.asarray(o.get("glo_freq", np.zeros(len(glo)))).astype(np.int64) + 7, 0)
         for e, t in enumerate(ep["t"]):
+            written = ephemerides_until(float(t) - 0.5, written)
             lo, n = int(ep["offset"][e]), int(ep["count"][e])
             rows = [(int(o["prn"][i]) + glo_prn[i], int(glo_freq[i]), o["psr"][i], o["psr_std"][i], o["adr"][i],
                      o["adr_std"][i], o["doppler"][i], o["cn0"][i], o["locktime"][i], int(o["status"][i]))
                     for i in range(lo, lo + n)]  # fmt: skip
             w.range(float(t), rows)
             if fix[e]:
-                s = sim.spp
+                s = spp
                 w.bestpos(float(t), s["lat"][e], s["lon"][e], s["h"][e], s["sigma_enu"][e], int(s["n_used"][e]))
                 if np.all(np.isfinite(s["v_enu"][e])):
                     w.bestvel(float(t), s["v_enu"][e])
@@ -272,11 +393,66 @@ def write_truth(path: Path, sim: Simulation, sc: Scenario) -> None:
                             {"_units": {"t_tag": "s receiver time", "t_true": "s GPS", "clock_bias_m": "m",
                                         "clock_drift_m_s": "m/s"}}),
     }  # fmt: skip
+    groups["truth/slips"] = _slip_group(sim)
+    if sim.base is not None:
+        from insgnss_cli.nav import earth
+
+        b = sim.base
+        lat, lon, h = earth.ecef_to_geodetic(b.r_e[None, :])
+        groups["truth/base_position"] = Group("truth/base_position", {
+            "r_e": b.r_e[None, :], "lat": np.atleast_1d(lat), "lon": np.atleast_1d(lon), "h": np.atleast_1d(h)},
+            {"_units": {"r_e": "m", "lat": "rad", "lon": "rad", "h": "m"}})
+        groups["truth/base"] = Group("truth/base", {
+            "t_tag": b.gnss.epochs["t"], "t_true": b.gnss.t_true, "clock_bias_m": b.gnss.clock_bias_m,
+            "clock_drift_m_s": b.gnss.clock_drift_m_s},
+            {"_units": {"t_tag": "s receiver time", "t_true": "s GPS", "clock_bias_m": "m", "clock_drift_m_s": "m/s"}})
     with h5py.File(path, "w") as f:
         f.attrs["kind"] = "truth"
         f.attrs["created_by"] = f"insgnss {__version__}"
         f.attrs["scenario"] = yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False)
         write_groups(f, groups)
+
+
+def _slip_group(sim: Simulation) -> Group:
+    """Every injected slip of the rover and the base (``simulate.gnss.SLIP_COLUMNS`` + receiver)."""
+    parts = [(b"rover", sim.gnss.slips)] + ([(b"base", sim.base.gnss.slips)] if sim.base is not None else [])
+    cols = {k: np.concatenate([np.asarray(p[k]) for _, p in parts]) for k in sim_gnss.SLIP_COLUMNS}
+    cols["receiver"] = np.concatenate([np.full(len(p["t"]), name, dtype="S5") for name, p in parts])
+    cols["system"] = cols["system"].astype(np.uint8)
+    cols["prn"] = cols["prn"].astype(np.uint16)
+    cols["signal"] = cols["signal"].astype("S8")
+    cols["half_cycle"] = cols["half_cycle"].astype(bool)
+    units = {"t": "s receiver time tag of the slip epoch", "system": "code (schema.SYSTEMS)", "prn": "PRN or slot",
+             "signal": "RINEX 3 code", "cycles": "cycles of L (= -ADR); half-integer: half-cycle slip",
+             "half_cycle": "bool", "t_parity_known": "s time tag from which the receiver added the half cycle "
+             "(L +0.5; NaN: not in the data)", "receiver": "rover | base"}  # fmt: skip
+    return Group("truth/slips", cols, {"_units": units})
+
+
+def slip_warnings(sim: Simulation, t0: float) -> list[str]:
+    """A line per requested slip that could not be injected (satellite not tracked after its time)."""
+    out = []
+    for name, g in (("gnss", sim.gnss), ("base", sim.base.gnss if sim.base is not None else None)):
+        for s in (g.slips_not_injected if g is not None else []):
+            out.append(f"{name}.slips: {SYSTEM_NAMES[s.system]} {s.prn} {s.signal.decode()} at t_s = "
+                       f"{s.t_tag - t0:g}: not tracked then (or only at a new lock); slip not injected")
+    return out
+
+
+def add_base_to_trial(trial: Path, base_log: Path, base: BaseStation) -> None:
+    """``/base/obs``, ``/base/epochs`` (``base.gps`` decoded as ``convert`` decodes the rover's log) and
+    ``/base/position`` (the simulated, known position: source ``given``, σ 0) appended to ``trial``."""
+    import json
+
+    res = decode_sources(Sources(novatel=[base_log]))
+    groups = {f"base/{k}": Group(f"base/{k}", dict(res.groups[f"gnss/{k}"].columns),
+                                 dict(res.groups[f"gnss/{k}"].attrs)) for k in ("obs", "epochs")}
+    groups["base/position"] = make_group("base/position", {"source": "given"}, r_e=base.r_e[None, :],
+                                         sigma_m=np.zeros(1))
+    with h5py.File(trial, "a") as f:
+        write_groups(f, groups)
+        inputs = json.loads(f.attrs["inputs"])
+        f.attrs["inputs"] = json.dumps([*inputs, input_record(base_log)], sort_keys=True)
 
 
 def run_scenario(sc: Scenario, out_dir: Path, base_dir: Path = Path(".")) -> dict:
@@ -296,6 +472,10 @@ def run_scenario(sc: Scenario, out_dir: Path, base_dir: Path = Path(".")) -> dic
         if sc.outputs.rinex:
             counts["receiver.obs"], counts["receiver.nav"] = write_rinex(tmp / "receiver.obs", tmp / "receiver.nav",
                                                                          sim, sc)
+        if sim.base is not None:
+            counts["base.gps"] = write_range_log(tmp / "base.gps", sim.base.gnss, sim)
+            if sc.outputs.rinex:
+                counts["base.obs"] = write_base_rinex(tmp / "base.obs", sim, sc)
         if sc.outputs.trial:
             src = Sources(novatel=[tmp / "receiver.gps", tmp / "span.gps"],
                           adis=tmp / "imu.adis" if sc.outputs.adis else None)
@@ -303,6 +483,8 @@ def run_scenario(sc: Scenario, out_dir: Path, base_dir: Path = Path(".")) -> dic
                 convert(src, tmp / "trial.h5")
             else:
                 write_multi_trial(tmp / "trial.h5", src, sim)
+            if sim.base is not None:
+                add_base_to_trial(tmp / "trial.h5", tmp / "base.gps", sim.base)
         if out_dir.exists():
             shutil.rmtree(out_dir)
         os.replace(tmp, out_dir)
@@ -313,7 +495,16 @@ def run_scenario(sc: Scenario, out_dir: Path, base_dir: Path = Path(".")) -> dic
     n_sats = satellites_per_epoch(o, n_ep)
     summary = {"duration_s": float(sim.truth.t[-1] - sim.truth.t[0]), "imu_samples": len(sim.truth.t),
                "gnss_epochs": n_ep, "sats_min": int(n_sats.min()), "sats_max": int(n_sats.max()),
-               "spp_fixes": int(has_fix(sim.spp["status"]).sum()), "messages": counts}  # fmt: skip
+               "spp_fixes": int(has_fix(sim.spp["status"]).sum()), "messages": counts,
+               "warnings": slip_warnings(sim, float(sim.truth.t[0]))}  # fmt: skip
+    summary["slips"] = {"rover": len(sim.gnss.slips["t"])}
+    if sim.base is not None:
+        from insgnss_cli.nav import earth
+
+        summary["slips"]["base"] = len(sim.base.gnss.slips["t"])
+        summary["base"] = {"epochs": len(sim.base.gnss.epochs["t"]),
+                           "baseline_km": float(np.linalg.norm(sim.base.r_e - sim.truth.r_e[0]) / 1e3),
+                           "lat_lon_h": [float(v) for v in np.ravel(earth.ecef_to_geodetic(sim.base.r_e[None]))]}
     if list(sc.gnss.systems) != ["GPS"]:
         summary["sats_mean"] = float(n_sats.mean())
         summary["per_system"] = {}
@@ -343,13 +534,29 @@ def write_rinex(obs_path: Path, nav_path: Path, sim: Simulation, sc: Scenario) -
               "approx_position_xyz_m": tuple(float(v) for v in r0), "interval_s": 1.0 / sc.gnss.rate_hz,
               "comments": [f"insgnss simulate, seed {sc.seed}, systems {' '.join(sc.gnss.systems)}",
                            "psr/phase/Doppler/C/N0 of the simulated receiver; truth in truth.h5"]}  # fmt: skip
-    o = dict(sim.gnss.obs)
-    if "glo_freq" not in o:
-        o["glo_freq"] = np.zeros(len(o["prn"]), dtype=np.int8)
-    obs_counts = write_rinex_obs(obs_path, o, sim.gnss.epochs, header)
+    obs_counts = write_rinex_obs(obs_path, _with_glo_freq(sim.gnss.obs), sim.gnss.epochs, header)
     nav_counts = write_rinex_nav(nav_path, sim.eph if len(sim.eph["prn"]) else None, sim.glonass_eph,
                                  {"alpha": list(sim.alpha), "beta": list(sim.beta)})
     return obs_counts, nav_counts
+
+
+def _with_glo_freq(obs: dict) -> dict:
+    o = dict(obs)
+    if "glo_freq" not in o:
+        o["glo_freq"] = np.zeros(len(o["prn"]), dtype=np.int8)
+    return o
+
+
+def write_base_rinex(obs_path: Path, sim: Simulation, sc: Scenario) -> dict:
+    """``base.obs``: the base station's observations as RINEX 3.04 (the receiver's writer); the header's
+    approximate position is the base's given position."""
+    from insgnss_cli.simulate.rinex_writer import write_rinex_obs
+
+    header = {"marker_name": "SIMBASE", "receiver_type": "INSGNSS SIMULATOR", "antenna_type": "SIMULATED",
+              "approx_position_xyz_m": tuple(float(v) for v in sim.base.r_e), "interval_s": 1.0 / sc.base.rate_hz,
+              "comments": [f"insgnss simulate, seed {sc.seed}: base station of the drive",
+                           "position exact (truth.h5 /truth/base_position)"]}  # fmt: skip
+    return write_rinex_obs(obs_path, _with_glo_freq(sim.base.gnss.obs), sim.base.gnss.epochs, header)
 
 
 def trial_ephemeris_groups(decoded: dict[str, Group], sim: Simulation) -> dict[str, Group]:

@@ -49,14 +49,68 @@ class ClockCfg(_Strict):
     ms_steps: bool = False
 
 
-class GnssErrorsCfg(_Strict):
-    iono: bool = True
-    tropo: bool = True
+class ReceiverErrorsCfg(_Strict):
+    """One receiver's own errors (σ's at zenith, divided by sin(el)); multipath of its antenna site."""
+
     psr_sigma_m: float = Field(0.5, ge=0)
     doppler_sigma_m_s: float = Field(0.03, ge=0)
     adr_sigma_cycles: float = Field(0.01, ge=0)
-    multipath_sigma_m: float = Field(0.5, ge=0)
+    multipath_sigma_m: float = Field(0.5, ge=0)  # code multipath, Gauss-Markov
     multipath_tau_s: float = Field(15.0, ge=0)
+    # carrier-phase multipath of one reflector (simulate/gnss.py): reflected/direct amplitude at zenith,
+    # divided by sin(el), capped at 0.9 (the phase error stays below λ/4); 0 = none
+    phase_multipath_alpha: float = Field(0.0, ge=0, le=0.9)
+    reflector_height_m: float = Field(1.5, gt=0)  # antenna height above the reflecting surface
+
+
+class AtmosphereCfg(_Strict):
+    """Spatial structure added to Klobuchar and Saastamoinen (simulate/atmosphere.py): what makes the
+    rover-base residual grow with the baseline. None: the defaults of simulate/atmosphere.py when the
+    scenario has a base station, none (the former model) otherwise."""
+
+    iono_gradient_mm_km: tuple[float, float] | None = None  # vertical L1 delay gradient (east, north)
+    iono_field_sigma_m: float | None = Field(None, ge=0)  # correlated vertical L1 delay, 1σ
+    iono_field_scale_km: float = Field(150.0, gt=0)  # its correlation length
+    iono_field_speed_m_s: float = Field(100.0, ge=0)  # drift of the field (travelling disturbances)
+    tropo_gradient_mm_km: tuple[float, float] | None = None  # zenith wet delay gradient (east, north)
+    tropo_field_sigma_m: float | None = Field(None, ge=0)
+    tropo_field_scale_km: float = Field(50.0, gt=0)
+
+
+class GnssErrorsCfg(ReceiverErrorsCfg):
+    iono: bool = True
+    tropo: bool = True
+    atmosphere: AtmosphereCfg = Field(default_factory=AtmosphereCfg)
+
+
+class SlipCfg(_Strict):
+    """A carrier-phase cycle slip: at the first epoch at or after ``t_s`` the phase (RINEX L, = −ADR)
+    of that signal jumps by ``cycles``, its lock time restarts (LLI bit 0 in RINEX). A half-integer
+    ``cycles`` is a half-cycle slip: parity unknown for ``parity_unknown_s`` (RANGE parity-known bit
+    clear, LLI bit 1), then the receiver adds the half cycle (half-cycle-added bit set, L +0.5 cycle)."""
+
+    t_s: float = Field(ge=0)
+    system: Literal["GPS", "GALILEO", "BEIDOU", "GLONASS"] = "GPS"
+    prn: int = Field(ge=1, le=255)
+    signal: str = "C1C"  # RINEX 3 code or NovAtel name of one of the system's signals
+    cycles: float
+    parity_unknown_s: float = Field(6.0, ge=0)  # half-cycle slips only
+
+    @field_validator("cycles")
+    @classmethod
+    def _cycles(cls, v: float) -> float:
+        if v == 0 or (2 * v) != round(2 * v):
+            raise ValueError(f"cycles {v}: give a non-zero whole or half number of cycles")
+        return v
+
+
+class RandomSlipsCfg(_Strict):
+    """Random slips: a Poisson rate per tracked satellite-signal, sizes uniform in ±[1, max_cycles]."""
+
+    rate_per_h: float = Field(0.0, ge=0)
+    max_cycles: int = Field(20, ge=1)
+    half_cycle_fraction: float = Field(0.0, ge=0, le=1)  # share of them that are half-cycle slips
+    parity_unknown_s: float = Field(6.0, ge=0)
 
 
 class CanyonCfg(_Strict):
@@ -174,14 +228,59 @@ class GnssCfg(_Strict):
     canyons: list[CanyonCfg] = Field(default_factory=list)
     azimuth_masks: list[AzimuthMaskCfg] = Field(default_factory=list)
     outages: list[tuple[float, float]] = Field(default_factory=list)
+    slips: list[SlipCfg] = Field(default_factory=list)
+    random_slips: RandomSlipsCfg = Field(default_factory=RandomSlipsCfg)
 
     @field_validator("outages")
     @classmethod
     def _outages(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
-        for a, b in v:
-            if b <= a:
-                raise ValueError(f"outage [{a}, {b}] ends before it starts")
-        return v
+        return _windows(v, "outage")
+
+
+def _windows(v: list[tuple[float, float]], what: str) -> list[tuple[float, float]]:
+    for a, b in v:
+        if b <= a:
+            raise ValueError(f"{what} [{a}, {b}] ends before it starts")
+    return v
+
+
+class BaseCfg(_Strict):
+    """A static base station observing the same satellites through the same atmosphere (RTK/PPK).
+
+    Its position: exactly one of ``offset_enu_km`` (from the drive's first truth position, in its local
+    tangent plane), ``lat_deg``/``lon_deg``/``h_m``, or ``ecef_m``. Times (gaps, slips) are seconds after
+    the start of the trajectory, like the rover's."""
+
+    offset_enu_km: tuple[float, float, float] | None = None
+    lat_deg: float | None = Field(None, ge=-90, le=90)
+    lon_deg: float | None = Field(None, ge=-180, le=180)
+    h_m: float | None = None
+    ecef_m: tuple[float, float, float] | None = None
+    rate_hz: float = Field(1.0, gt=0, le=20)
+    mask_deg: float = Field(10.0, ge=0, le=90)
+    clock: ClockCfg = Field(default_factory=lambda: ClockCfg(bias0_m=-45000.0, drift0_m_s=-12.0))
+    errors: ReceiverErrorsCfg = Field(default_factory=lambda: ReceiverErrorsCfg(
+        psr_sigma_m=0.3, adr_sigma_cycles=0.005, multipath_sigma_m=0.3, multipath_tau_s=120.0,
+        phase_multipath_alpha=0.05, reflector_height_m=2.0))
+    isb_m: dict[Literal["GALILEO", "BEIDOU", "GLONASS"], float] = Field(default_factory=dict)
+    gaps: list[tuple[float, float]] = Field(default_factory=list)  # no base data (all satellites re-acquired after)
+    slips: list[SlipCfg] = Field(default_factory=list)
+    random_slips: RandomSlipsCfg = Field(default_factory=RandomSlipsCfg)
+
+    @field_validator("gaps")
+    @classmethod
+    def _gaps(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        return _windows(v, "gap")
+
+    @model_validator(mode="after")
+    def _position(self) -> BaseCfg:
+        geo = [self.lat_deg, self.lon_deg, self.h_m]
+        given = [self.offset_enu_km is not None, any(v is not None for v in geo), self.ecef_m is not None]
+        if sum(given) != 1:
+            raise ValueError("give the base position as exactly one of offset_enu_km, lat_deg/lon_deg/h_m, ecef_m")
+        if given[1] and any(v is None for v in geo):
+            raise ValueError("lat_deg, lon_deg and h_m go together")
+        return self
 
 
 class ReferenceCfg(_Strict):
@@ -207,9 +306,25 @@ class Scenario(_Strict):
     gnss: GnssCfg = Field(default_factory=GnssCfg)
     reference: ReferenceCfg = Field(default_factory=ReferenceCfg)
     outputs: OutputsCfg = Field(default_factory=OutputsCfg)
+    base: BaseCfg | None = None  # a base station (RTK/PPK): base.gps, base.obs, /base in trial.h5
 
     @model_validator(mode="after")
     def _one_source(self) -> Scenario:
         if (self.motion is None) == (self.path is None):
             raise ValueError("give exactly one of `motion` (a motion script) or `path` (an imported path)")
+        return self
+
+    @model_validator(mode="after")
+    def _slip_signals(self) -> Scenario:
+        from insgnss_cli.gnss.signals import NOVATEL_TO_RINEX
+        from insgnss_cli.schema import SYSTEMS
+
+        for where, slips in (("gnss.slips", self.gnss.slips), ("base.slips", self.base.slips if self.base else [])):
+            for s in slips:
+                if s.system not in self.gnss.systems:
+                    raise ValueError(f"{where}: {s.system} is not in gnss.systems {self.gnss.systems}")
+                code = NOVATEL_TO_RINEX.get((SYSTEMS[s.system], s.signal), s.signal).encode()
+                if code not in self.gnss.signal_codes(s.system):
+                    known = [c.decode() for c in self.gnss.signal_codes(s.system)]
+                    raise ValueError(f"{where}: {s.system} signal {s.signal} is not simulated (signals: {known})")
         return self
