@@ -352,3 +352,65 @@ def test_bad_base_and_slip_keys_name_the_problem(bad, fragment):
     d = {"start": SCENARIO["start"], "motion": SCENARIO["motion"], **bad}
     with pytest.raises(InputError, match=fragment):
         parse_model(Scenario, d, "test")
+
+
+def _load(name: str) -> Scenario:
+    from pathlib import Path
+
+    from insgnss_cli.yamlio import load_model
+
+    return load_model(Scenario, Path(__file__).resolve().parents[1] / "configs" / "scenarios" / name)
+
+
+def _common_rtk_checks(sc: Scenario) -> None:
+    assert sc.gnss.systems == ["GPS", "GALILEO", "BEIDOU", "GLONASS"]
+    assert all(len(sc.gnss.signal_codes(s)) == 2 for s in sc.gnss.systems)
+    assert sc.imu.rate_hz == 200 and sc.gnss.rate_hz >= 1
+    assert np.linalg.norm(sc.base.offset_enu_km) == pytest.approx(10.0)
+    assert sc.gnss.errors.phase_multipath_alpha > 0 and sc.base.errors.phase_multipath_alpha > 0
+    assert any(s.cycles % 1 for s in sc.gnss.slips) and any(s.cycles % 1 == 0 for s in sc.gnss.slips)
+
+
+def test_rtk_drive_scenario():
+    """configs/scenarios/rtk-drive.yaml: 1 h, four systems on two frequencies, base 10 km, slips (the hour is
+    simulated by hand, not here: see the report)."""
+    sc = _load("rtk-drive.yaml")
+    _common_rtk_checks(sc)
+    assert 3590 <= sum(s["duration_s"] for s in sc.motion) <= 3610
+
+
+def test_urban_rtk_drive_scenario():
+    """configs/scenarios/urban-rtk-drive.yaml: canyons of 2-4 satellites for 20 s, three 10 s outages, and every
+    explicit slip injected (its first 560 s simulated, at a low IMU rate)."""
+    sc = _load("urban-rtk-drive.yaml")
+    _common_rtk_checks(sc)
+    assert sum(s["duration_s"] for s in sc.motion) >= 1200
+    few = [c for c in sc.gnss.canyons if c.max_sats is not None]
+    assert len(few) >= 3 and all(2 <= c.max_sats <= 4 and c.end_s - c.start_s == 20 for c in few)
+    assert len(sc.gnss.outages) == 3 and all(b - a == 10 for a, b in sc.gnss.outages)
+    d = sc.model_dump(mode="json")
+    d["imu"]["rate_hz"] = 10
+    d["gnss"]["random_slips"]["rate_per_h"] = 0.0
+    t, motion = 0.0, []
+    for seg in d["motion"]:
+        motion.append(seg)
+        t += seg["duration_s"]
+        if t >= 560 and seg["kind"] == "static":
+            break
+    d["motion"] = motion
+    short = _scenario(d)
+    sim = simulate(short)
+    o = sim.gnss.obs
+    t_rel = sim.gnss.t_true - sim.truth.t[0]  # canyons and outages are in true time
+    n_sats = np.array([len(set(zip(o["system"][o["epoch"] == e].tolist(), o["prn"][o["epoch"] == e].tolist(),
+                                   strict=True))) for e in range(len(t_rel))])  # fmt: skip
+    for c in few:
+        if c.end_s <= t_rel[-1]:
+            inside = (t_rel >= c.start_s) & (t_rel < c.end_s)
+            assert inside.sum() == 20 and np.all(n_sats[inside] == c.max_sats)
+    for a, b in sc.gnss.outages:
+        if b <= t_rel[-1]:
+            assert np.all(n_sats[(t_rel >= a) & (t_rel < b)] == 0)
+    explicit = [s for s in sc.gnss.slips if s.t_s < t_rel[-1]]
+    assert len(explicit) >= 2 and len(sim.gnss.slips["t"]) == len(explicit)
+    assert all(s.t_tag - sim.truth.t[0] > t_rel[-1] for s in sim.gnss.slips_not_injected)  # after the cut only

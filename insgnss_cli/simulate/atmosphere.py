@@ -17,12 +17,14 @@ field per layer, the same for every receiver of the scenario (rover and base):
   mapped with 1/sin(el).
 
 Defaults when the scenario has a base station (``gnss.errors.atmosphere`` keys left out), mid-latitude
-quiet-to-moderate conditions: g = (1.0, −1.5) mm/km, σ_F = 0.3 m, L = 150 km, v = 100 m/s (gradient
-RMS of F: σ_F·√2/L = 2.8 mm/km), giving a double-differenced L1 ionosphere of a few cm (RMS ≈ 2–4
-cm, low satellites up to ~10 cm) on a 10 km baseline and a few mm on 1 km
-(tests/test_sim_base.py measures both); troposphere g_T = (0.3, 0.2) mm/km, σ_T = 0.01 m over 30 km
-(DD tropo ≈ 1 cm on 10 km, mostly the low satellites). Without a base station the defaults are zero
-and the rover data are those of the former model, draw for draw.
+quiet-to-moderate conditions: g = (0.5, −0.5) mm/km, σ_F = 0.15 m, L = 150 km, v = 100 m/s (gradient
+RMS of F: σ_F·√2/L = 1.4 mm/km), giving a double-differenced L1 ionosphere of ≈ 1.7 cm RMS on a
+10 km baseline (a few cm on the low satellites) and ≈ 1.5 mm on 1 km (tests/test_sim_base.py
+measures both); troposphere g_T = (0.1, 0.05) mm/km, σ_T = 5 mm over 50 km (DD tropo of a few mm on
+10 km, ~1 cm on the lowest satellites). With these, RTKLIB 2.4.3 (kinematic, L1+L2, broadcast
+ionosphere, continuous AR) fixes ≈ 45 % of the epochs of the first 17 min of
+configs/scenarios/rtk-drive.yaml, and 95 % with the spatial structure switched off. Without a base
+station the defaults are zero and the rover data are those of the former model, draw for draw.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ R_EARTH_M = 6378136.3  # the thin-shell radius of IS-GPS-200 Figure 20-4's spher
 H_IONO_M = 350e3
 N_MODES = 64
 
-BASE_DEFAULTS = {"iono_gradient_mm_km": (1.0, -1.0), "iono_field_sigma_m": 0.25,
+BASE_DEFAULTS = {"iono_gradient_mm_km": (0.5, -0.5), "iono_field_sigma_m": 0.15,
                  "tropo_gradient_mm_km": (0.1, 0.05), "tropo_field_sigma_m": 0.005}  # fmt: skip
 
 
