@@ -4,7 +4,7 @@
 # the same satellites, ephemerides and atmosphere; the atmosphere's spatial structure (the
 # simulator's base-station defaults, simulate/atmosphere.py) leaves a few cm of DD ionosphere on L1.
 # Code multipath (Gauss-Markov) and mm-level carrier multipath on both receivers; four explicit slips
-# (two half-cycle slips) plus random slips (rover 0.1 per signal-hour, base 0.02), all listed in
+# (two half-cycle slips) and one on the base, plus random slips (rover 0.1 per signal-hour, base 0.02), all listed in
 # truth.h5 /truth/slips; one 30 s gap in the base data.
 #
 #   insgnss simulate configs/scenarios/rtk-drive.yaml -o build/rtk-drive
@@ -217,6 +217,8 @@ base:
   errors: {psr_sigma_m: 0.3, adr_sigma_cycles: 0.005, multipath_sigma_m: 0.3, multipath_tau_s: 120.0,
            phase_multipath_alpha: 0.05, reflector_height_m: 2.0}
   gaps: [[1800, 1830]]
+  slips:
+    - {t_s: 2400, system: GPS, prn: 4, signal: C2S, cycles: -2}
   random_slips: {rate_per_h: 0.02, max_cycles: 10}
 reference: {rate_hz: 10}
 outputs: {adis: true, rawimusx: false, trial: true, rinex: true}

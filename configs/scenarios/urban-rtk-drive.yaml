@@ -114,5 +114,7 @@ base:
   errors: {psr_sigma_m: 0.3, adr_sigma_cycles: 0.005, multipath_sigma_m: 0.3, multipath_tau_s: 120.0,
            phase_multipath_alpha: 0.05, reflector_height_m: 2.0}
   random_slips: {rate_per_h: 0.02, max_cycles: 10}
+  slips:
+    - {t_s: 600, system: GPS, prn: 4, signal: C1C, cycles: 5}
 reference: {rate_hz: 10}
 outputs: {adis: true, rawimusx: false, trial: true, rinex: true}

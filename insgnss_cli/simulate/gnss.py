@@ -6,7 +6,7 @@ Signal model per satellite, signal s and epoch (receiver time tag ``t_tag``, tru
 
 * P   = ρ + c·dt_r + ISB_sys − c·dt_SV,s + I_s + T + m + ε_P
 * D   = −(ρ̇ + c·ḋt_r − c·ḋt_SV) / λ_s + ε_D
-* ADR = −(ρ + c·dt_r + ISB_sys − c·dt_SV,s − I_s + T + λ_s·N) / λ_s + ε_Φ   (NovAtel's sign: ADR = −phase)
+* ADR = −(ρ + c·dt_r + ISB_sys − c·dt_SV,s − I_s + T + λ_s·N) / λ_s − m_Φ + ε_Φ   (NovAtel's sign: ADR = −phase)
 
 ρ is the exact light-time range with Earth rotation (``gnss.ephemeris.light_time_geometry``;
 GLONASS ``gnss.glonass.light_time_geometry``, the RK4 orbit of its broadcast rows, selected by
@@ -15,7 +15,14 @@ signal s exactly as ``gnss.ephemeris.group_delay_s`` defines it (GPS (f1/f)²·T
 BGD, BeiDou TGD1/TGD2; GLONASS none); ISB_sys the receiver's inter-system bias (GPS 0); I is
 Klobuchar (IS-GPS-200 Figure 20-4) scaled by (f_L1/f_s)² with each signal's carrier (GLONASS:
 its FDMA channel), T Saastamoinen with the same mapping the SPP uses; m a first-order
-Gauss–Markov multipath of σ_m / sin(el); ε white noise of σ / sin(el). The receiver clock is
+Gauss–Markov multipath of σ_m / sin(el); m_Φ the carrier multipath of one reflector (mm level,
+< λ/4, :func:`_phase_multipath_cycles`); ε white noise of σ / sin(el); with an ``atmosphere``
+(``simulate/atmosphere.py``) I and T also carry the scenario's spatial structure, the same for
+every receiver, so that rover and base differ by what their separation implies. N is an integer
+per signal and tracking arc (λ_s per signal, per FDMA channel for GLONASS); injected slips
+(:class:`Slip`, :class:`RandomSlips`) change it by whole or half cycles, restart the lock time and
+clear the parity-known flag of a half-cycle slip until the receiver adds the half cycle (status
+bits 11 and 28, ``parity_known``/``half_cycle_added`` columns). The receiver clock is
 bias + drift driven by white noise (two-state model with ``h0``/``h-2``-style σ's), optionally
 kept within ±0.5 ms by 1 ms steps as receivers without clock steering do. Visibility: elevation
 mask, azimuth/elevation masks, urban-canyon windows that keep only the ``max_sats`` highest
