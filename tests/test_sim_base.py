@@ -130,6 +130,41 @@ def test_single_differences_are_integers_plus_noise_of_the_configured_sigma(clea
         assert len(arcs) <= 2, (k, arcs)  # at most one re-acquisition on either receiver in 3 min
 
 
+def test_double_differences_are_integers_plus_noise_and_the_atmosphere_left(clean):
+    """DD (against each epoch's highest satellite of the system and signal; CDMA systems) of L minus the
+    DD geometry, clocks removed by the differencing alone: an integer × λ plus the DD noise and the DD
+    atmosphere the 10 km baseline leaves, to their predicted RMS."""
+    sc, sim = clean
+    ir, ib, sd = _single_differences(sim, sc)  # truth atmosphere removed
+    o, r, b = sim.gnss.obs, sim.gnss.extras, sim.base.gnss.extras
+    lam = C_LIGHT / carrier_frequencies_hz(o["system"][ir], o["signal"][ir], o["glo_freq"][ir])
+    atm = (-(r["iono_m"][ir] - b["iono_m"][ib]) + (r["tropo_m"][ir] - b["tropo_m"][ib])) / lam
+    var = (sc.gnss.errors.adr_sigma_cycles / np.sin(r["el"][ir])) ** 2 + \
+        (sc.base.errors.adr_sigma_cycles / np.sin(b["el"][ib])) ** 2  # fmt: skip
+    ep, sysc, sig, el = o["epoch"][ir], o["system"][ir], o["signal"][ir], r["el"][ir]
+    frac_dd, atm_dd, var_dd, lam_dd = [], [], [], []
+    cdma = sysc != GLO
+    for key in np.unique(np.stack((ep[cdma], sysc[cdma], (sig[cdma] == sig[cdma][0]).astype(int)), axis=1), axis=0):
+        m = np.flatnonzero((ep == key[0]) & (sysc == key[1]) & ((sig == sig[cdma][0]) == bool(key[2])))
+        if len(m) < 2:
+            continue
+        ref, oth = m[np.argmax(el[m])], m[m != m[np.argmax(el[m])]]
+        dd_raw = (sd[oth] + atm[oth]) - (sd[ref] + atm[ref])  # what a user's DD minus geometry gives
+        frac_dd.append(dd_raw - np.round(dd_raw - (atm[oth] - atm[ref])))
+        atm_dd.append(atm[oth] - atm[ref])
+        var_dd.append(var[oth] + var[ref])
+        lam_dd.append(lam[oth])
+    frac_dd, atm_dd, var_dd, lam_dd = (np.concatenate(x) for x in (frac_dd, atm_dd, var_dd, lam_dd))
+    assert len(frac_dd) > 4000
+    noise = frac_dd - atm_dd  # integer removed: the DD noise alone
+    chi2 = noise**2 / var_dd
+    assert abs(chi2.mean() - 1.0) < 0.1  # DD rows share their reference: correlated, a looser bound
+    rms_m = np.sqrt(np.mean((frac_dd * lam_dd) ** 2))
+    predicted = np.sqrt(np.mean(var_dd * lam_dd**2) + np.mean((atm_dd * lam_dd) ** 2))
+    assert rms_m == pytest.approx(predicted, rel=0.1)
+    assert 0.005 < np.sqrt(np.mean((atm_dd * lam_dd) ** 2)) < 0.08  # the 10 km atmosphere: cm
+
+
 def test_glonass_wavelengths_are_the_fdma_channels(clean):
     _, sim = clean
     o = sim.gnss.obs
