@@ -1,4 +1,5 @@
-"""Outputs of one run in ``output.dir``: solution.h5, report.json, report.md, plots/*.png."""
+"""Outputs of one run in ``output.dir``: solution.h5, report.json, report.md, report.html (with the
+decimated series of its plots in plotdata.json), plots/*.png."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from insgnss_cli.errors import InputError
 from insgnss_cli.estimation.loop import LoopOutput
 from insgnss_cli.evaluate.health import assess
 from insgnss_cli.evaluate.metrics import errors_vs_reference, outage_drift, visibility_windows_report
+from insgnss_cli.evaluate.plotdata import PLOTDATA_FILE, error_plots, plot_data, write_plot_data
 from insgnss_cli.evaluate.report import build_report, complete_report, to_json_safe, write_report
 from insgnss_cli.schema import SYSTEM_NAMES, make_group
 from insgnss_cli.store import Trial, write_groups
@@ -109,6 +111,7 @@ class RunOutputs:
                                   "layout": {k: [v.start, v.stop] for k, v in layout.blocks.items()}}, smoothing)
         self.forward: dict = {}  # what is kept of each solution for the report and plots
         self.smoothed: dict | None = None
+        self.plotdata: dict | None = None  # report.html's series of the final solution (plotdata.py)
 
     def write_forward(self, solution: dict) -> None:
         """Write the forward solution (group ``forward`` when smoothed: then it is not kept)."""
@@ -120,6 +123,7 @@ class RunOutputs:
         cfg = self.cfg
         errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs, self.warnings)
         self.file.write("solution", solution)
+        self.plotdata = self._plot_data(solution, errors)
         s_report = build_report(self.filter_info, errors, drifts, {}, t0=self.t0, skip_s=cfg.output.skip_s)
         self.smoothed = {"report": {k: s_report[k] for k in SMOOTHED_FIELDS},
                          "visibility": visibility_windows_report(cfg.gnss.visibility, errors, self.t0),
@@ -131,6 +135,11 @@ class RunOutputs:
         cfg = self.cfg
         solution = self.forward["solution"] if not self.smoothing else self.file.read("forward")
         errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs, self.warnings)
+        if self.smoothed is None:
+            self.plotdata = self._plot_data(solution, errors)
+        elif errors is not None and self.plotdata is not None:  # the forward run's drift, drawn under the smoothed
+            spans = self.windows_abs + self._visibility_abs()
+            self.plotdata["forward_horizontal"] = error_plots(errors, self.t0, spans)["horizontal"]
         self.file.write_innovations(loop.innovations)
         innovations = loop.innovations if len(loop.innovations.get("t", [])) else None
         report = build_report(self.filter_info, errors, drifts, {}, t0=self.t0, skip_s=cfg.output.skip_s,
@@ -146,6 +155,12 @@ class RunOutputs:
         qc = {k: solution[k] for k in QC_COLUMNS} if self.smoothing and plots else None
         self.forward = {"report": report, "solution": qc if self.smoothing else solution,
                         "errors": errors if plots and not self.smoothing else None}
+
+    def _visibility_abs(self) -> list[tuple[float, float]]:
+        return [(self.t0 + w.start_s, self.t0 + w.end_s) for w in self.cfg.gnss.visibility]
+
+    def _plot_data(self, solution: dict, errors) -> dict:
+        return plot_data(solution, errors, self.t0, self.windows_abs, self._visibility_abs())
 
     def finish(self, trial: Trial, loop: LoopOutput, alignment: dict, gnss_info: dict, imu_info: dict,
                timing: dict, estimated_of: Callable[[dict], dict | None]) -> tuple[dict, dict, list[Path]]:
@@ -180,6 +195,8 @@ class RunOutputs:
                 files.append(plot_smoother_qc(fwd["solution"], final, self.windows_abs, out / "plots", t0=self.t0))
         from insgnss_cli.evaluate.html import write_html_report
 
+        if self.plotdata is not None:
+            files.append(write_plot_data(self.plotdata, out / PLOTDATA_FILE))
         files.append(write_html_report(out, "process"))
         files.append(write_run_hash(cfg, out))
         return report, final, files

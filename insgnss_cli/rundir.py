@@ -125,6 +125,14 @@ def published_files(dest: Path, marker: str, what: str = "output folder") -> Ite
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def final_folder(folder: Path) -> Path:
+    """The folder a temporary one (``.<name>.part-<pid>``, :func:`run_folder`, :func:`published_files`)
+    becomes once it is in place; any other folder is itself."""
+    folder = Path(folder)
+    m = _STALE.match(folder.name)
+    return folder.with_name(m["name"]) if m and folder.name.startswith(f".{m['name']}.part-") else folder
+
+
 def final_paths(files: list[Path], tmp: Path, dest: Path) -> list[Path]:
     """Where files written under ``tmp`` are once the folder is in place at ``dest``."""
     out = []

@@ -31,12 +31,12 @@ from typing import Any
 
 from insgnss_cli import __version__
 from insgnss_cli.errors import InputError
+from insgnss_cli.evaluate.reasons import NOT_AVAILABLE, null_reason, reason_for
 from insgnss_cli.evaluate.report import COMPONENTS, TABLE_COLUMNS, TABLE_ROWS, report_value
 from insgnss_cli.store import atomic_path, sha256_file
 
 TEMPLATE = "report.html.j2"
 TEMPLATES = Path(__file__).with_name("templates")
-NOT_AVAILABLE = "not available"
 MAX_PLOT_BYTES = 20 * 1024 * 1024  # a larger PNG is listed, not embedded
 
 # Rows of the error table: the report.md rows plus horizontal position and 3D velocity.
@@ -135,7 +135,7 @@ def kv_table(obj: Mapping | None, caption: str = "", reasons: Mapping | None = N
     for key, value in _flatten(obj):
         if key.endswith("_reason"):
             continue
-        rows.append([_text(key), cell(value, _reason_for(obj, key, reasons))])
+        rows.append([_text(key), cell(value, reason_for(obj, key, reasons))])
     return TableData(["Field", "Value"], rows, caption)
 
 
@@ -153,58 +153,6 @@ def _entry_cell(entry: Mapping, key: str) -> Cell:
     if key not in entry:
         return Cell("")
     return cell(entry[key], entry.get(f"{key}_reason") or entry.get("reason") or entry.get("note"))
-
-
-# ---------------------------------------------------------------------------------------------
-# reasons for null values
-
-
-def _reason_for(report: Mapping, path: str, reasons: Mapping | None = None) -> str | None:
-    """The reason report.json gives for the null at dotted ``path`` (longest matching prefix)."""
-    table = dict(reasons or {})
-    for key in ("reasons", "null_reasons"):
-        if isinstance(report.get(key), Mapping):
-            table.update(report[key])
-    parts = path.split(".")
-    for n in range(len(parts), 0, -1):
-        hit = table.get(".".join(parts[:n]))
-        if isinstance(hit, str):
-            return hit
-    node: Any = report
-    for part in parts:
-        if not isinstance(node, Mapping):
-            break
-        if isinstance(node.get(f"{part}_reason"), str):
-            return node[f"{part}_reason"]
-        if isinstance(node.get("reason"), str) and part not in node:
-            return node["reason"]
-        node = node.get(part)
-    return None
-
-
-def null_reason(report: Mapping, path: str, parent: Mapping | None = None) -> str:
-    """Why ``path`` of ``report`` is null: its own reason, else an inferred one."""
-    given = _reason_for(report, path) or (_reason_for(parent, path) if parent else None)
-    if given:
-        return given
-    ref = report.get("reference_available", (parent or {}).get("reference_available"))
-    head = path.split(".")[0]
-    if head in ("rms", "max", "p95", "nees"):
-        if ref is False:
-            return "no reference"
-        if "attitude" in path:
-            return "no reference attitude"
-        if "velocity" in path:
-            return "no reference velocity"
-        if head == "nees":
-            return "no reference or no covariance"
-    if path == "outage_horizontal_drift_rms_m":
-        if not report.get("outages"):
-            return "no GNSS outages in the run"
-        return "no reference during the outages" if ref is not False else "no reference"
-    if path.startswith("timing.realtime_factor"):
-        return "wall time not measured"
-    return NOT_AVAILABLE
 
 
 # ---------------------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ from insgnss_cli.evaluate.metrics import (
     p95_abs,
     rms,
 )
+from insgnss_cli.evaluate.reasons import null_reason
 from insgnss_cli.store import atomic_path
 
 # Components of the 3-vector report quantities, for metric keys like "rms.position_enu_m.east".
@@ -229,11 +230,9 @@ def _markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> 
 
 def why_null(report: Mapping, path: str) -> str:
     """Why the value at dotted ``path`` is null: no reference, no reference attitude, no GNSS
-    outages, ... — the reason the HTML report gives (:func:`html.null_reason`)."""
+    outages, ... — the reason the HTML report gives (:func:`reasons.null_reason`)."""
     if not report:
         return "run failed"
-    from insgnss_cli.evaluate.html import null_reason
-
     return null_reason(report, path)
 
 
