@@ -23,7 +23,7 @@ from insgnss_cli.store import atomic_path
 
 PLOTDATA_FILE = "plotdata.json"  # in the run folder: read by its report.html and by compare's overlays
 
-BUCKETS = 2000  # buckets over the whole span: ≤ 2 points each, 4000 per series
+BUCKETS = 1000  # buckets over the whole span (about one per pixel of a plot): ≤ 2 points each
 FINE = 20  # buckets inside an outage / visibility window are this much narrower
 MAX_FINE = 2 * BUCKETS  # at most this many extra buckets in all windows together
 WINDOW_PAD = 0.25  # windows widened by this fraction of their length each side

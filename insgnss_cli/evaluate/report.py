@@ -300,8 +300,9 @@ def smoothed_view(report: Mapping) -> dict | None:
     return {**report, **report["smoothed"]} if report.get("smoothed") else None
 
 
-def _estimates_section(report: Mapping) -> list[str]:
-    """filter.estimate parameters and the TC inter-system biases, value ± 1σ."""
+def estimate_rows(report: Mapping) -> list[list[str]]:
+    """filter.estimate parameters and the TC inter-system biases: [name, value ± 1σ, unit] rows
+    (report.md and report.html)."""
     rows = []
     est = report.get("estimated") or {}
     for name in ("lever_arm", "imu_time_offset", "mounting"):
@@ -313,12 +314,18 @@ def _estimates_section(report: Mapping) -> list[str]:
             cell = ", ".join(f"{v:.4g} ± {s:.2g}" + ("" if o else " (not observable)")
                              for v, s, o in zip(vals, sigs, obs, strict=True))
             rows.append([name, cell, e["unit"]])
-    for system, e in (report.get("gnss", {}).get("isb_estimated_m") or {}).items():
+    for system, e in ((report.get("gnss") or {}).get("isb_estimated_m") or {}).items():
         rows.append([f"inter-system bias {system}", f"{e['value']:.3f} ± {e['sigma']:.2g}", "m"])
+    return rows
+
+
+def _estimates_section(report: Mapping) -> list[str]:
+    """filter.estimate parameters and the TC inter-system biases, value ± 1σ."""
+    rows = estimate_rows(report)
     if not rows:
         return []
     lines = ["", "## Estimated parameters", "", *_markdown_table(["Parameter", "Value ± 1σ", "Unit"], rows)]
-    return lines + [f"- {n}" for n in est.get("notes", [])]
+    return lines + [f"- {n}" for n in (report.get("estimated") or {}).get("notes", [])]
 
 
 def _health_section(report: Mapping) -> list[str]:
