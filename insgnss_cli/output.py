@@ -96,7 +96,7 @@ class RunOutputs:
     the evaluations (it is read after the filter loop)."""
 
     def __init__(self, cfg: Config, config_text: str, out: Path, t0: float, windows_s: list, layout,
-                 smoothing: bool) -> None:
+                 smoothing: bool, config_path: Path | None = None) -> None:
         self.cfg, self.out, self.t0, self.layout, self.smoothing = cfg, Path(out), t0, layout, smoothing
         self.reference: dict | None = None
         self.warnings: list[str] = []  # report.json warnings (what was dropped or doubted)
@@ -106,9 +106,10 @@ class RunOutputs:
             self.filter_info["ukf"] = cfg.filter.ukf.model_dump()
         if layout.consider:  # Schmidt-Kalman consider blocks carried in P (estimation/states.py)
             self.filter_info["consider_states"] = sorted(layout.consider)
-        self.file = SolutionFile(self.out / "solution.h5", config_text,
-                                 {"report_filter": self.filter_info,
-                                  "layout": {k: [v.start, v.stop] for k, v in layout.blocks.items()}}, smoothing)
+        attrs = {"report_filter": self.filter_info, "layout": {k: [v.start, v.stop] for k, v in layout.blocks.items()}}
+        if config_path is not None:  # named on report.html's first screen
+            attrs["config_path"] = str(config_path)
+        self.file = SolutionFile(self.out / "solution.h5", config_text, attrs, smoothing)
         self.forward: dict = {}  # what is kept of each solution for the report and plots
         self.smoothed: dict | None = None
         self.plotdata: dict | None = None  # report.html's series of the final solution (plotdata.py)

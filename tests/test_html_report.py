@@ -93,6 +93,17 @@ def test_header_names_the_run_folder_not_its_temporary_build_folder(demo: Path, 
     assert str(tmp_path / "drive-1") in header
 
 
+def test_first_screen_names_the_config_file_when_the_run_recorded_it(demo: Path, tmp_path: Path) -> None:
+    import h5py
+
+    run = _copy_run(demo, tmp_path / "run", json.loads((demo / "report.json").read_text()))
+    assert "path is not recorded in the run" in render_html(run)
+    with h5py.File(run / "solution.h5", "a") as f:
+        f.attrs["config_path"] = "/data/drives/2024-02-08/ekf.yaml"
+    html = render_html(run)
+    assert "<dt>Config</dt><dd>/data/drives/2024-02-08/ekf.yaml</dd>" in html
+
+
 def test_missing_values_say_why_and_smoothed_and_health_render(demo: Path, tmp_path: Path) -> None:
     report = json.loads((demo / "report.json").read_text())
     report["rms"]["attitude_deg"] = [None, None, None]

@@ -33,6 +33,17 @@ def _metric_cell(table: Mapping, key: str, column: str) -> Cell:
     return cell(v, reason)
 
 
+PARAMETER_NAMES = {"alpha": "α", "beta": "β", "kappa": "κ"}
+
+
+def _params_text(params: object) -> str:
+    """{'alpha': 0.5, 'beta': 2.0} -> 'α 0.5, β 2'."""
+    if not isinstance(params, Mapping):
+        return fmt_number(params) if params else ""
+    return ", ".join(f"{PARAMETER_NAMES.get(str(k), k)} {v:g}" if isinstance(v, int | float) else f"{k} {v}"
+                     for k, v in params.items())
+
+
 def _filter_text(f: object) -> str:
     if not isinstance(f, Mapping) or not f:
         return "—"
@@ -103,7 +114,7 @@ def table_sections(run_dir: Path, table: Mapping) -> tuple[str, list[Section], l
         p = params.get(c)
         status = Cell(f"failed: {errors[c]}", cls="bad") if c in errors else Cell("ok", cls="ok")
         name = Cell(f"{c} (best)" if c == best else c, cls="best" if c == best else "")
-        run_rows.append([name, Cell(_filter_text(filters.get(c))), Cell(fmt_number(p) if p else ""), status,
+        run_rows.append([name, Cell(_filter_text(filters.get(c))), Cell(_params_text(p)), status,
                          *[_metric_cell(table, k, c) for k in keys],
                          Cell(str(dirs.get(c, "—")), href=_run_link(run_dir, dirs.get(c)))])
     if run_rows:

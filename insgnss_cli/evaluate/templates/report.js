@@ -83,7 +83,7 @@
     extent[name] = spec.x.length ? [spec.x[0], spec.x[spec.x.length - 1]] : null;
     pending[name] = function () {
       delete pending[name];
-      var data = [spec.x], series = [{label: "t (s)", value: function (u, v) { return v == null ? "" : v.toFixed(2); }}];
+      var data = [spec.x], series = [{label: spec.xlabel && spec.linked === false ? spec.xlabel : "t (s)", value: function (u, v) { return v == null ? "" : v.toFixed(2); }}];
       spec.series.forEach(function (s, i) {
         data.push(s.y);
         series.push({label: s.label, stroke: s.color || COLORS[i % COLORS.length], width: s.width || 1,
