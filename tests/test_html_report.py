@@ -255,6 +255,7 @@ def test_table_and_scorecard_folders(demo: Path, tmp_path: Path) -> None:
     (score / "scorecard.json").write_text(json.dumps(card))
     html = write_html_report(score, kind="auto").read_text()
     assert "FAILED" in html and "0.5000 ✓" in html and "run failed: boom" in html and 'class="sortable"' in html
+    assert "<th>East position RMS ≤ 1 m</th>" in html  # the threshold in words; as written: collapsed
     assert not REMOTE.search(html)
 
 

@@ -7,12 +7,15 @@ runs' horizontal position errors (their ``plotdata.json``) are overlaid on one z
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from pathlib import Path
 
 from insgnss_cli.evaluate.htmlparts import Cell, Section, TableData, cell, fmt_number
+from insgnss_cli.evaluate.htmlrun import ERROR_ROWS
 from insgnss_cli.evaluate.plotdata import read_plot_data
 from insgnss_cli.evaluate.reasons import NOT_AVAILABLE
+from insgnss_cli.evaluate.report import COMPARISON_METRICS, COMPONENTS
 
 
 def _run_link(run_dir: Path, rel: str | None) -> str | None:
@@ -58,12 +61,14 @@ def _overlays(run_dir: Path, table: Mapping, kind: str) -> dict | None:
     series, outages = [], None
     for c in columns:
         data = read_plot_data(run_dir / str(dirs[c])) if dirs.get(c) else None
-        if data and isinstance(data.get("horizontal"), Mapping):
-            series.append({"label": c, "x": data["horizontal"]["t"], "y": data["horizontal"]["h"]})
+        h = (data or {}).get("forward_horizontal") or (data or {}).get("horizontal")  # the filter's own, as the table
+        if isinstance(h, Mapping):
+            series.append({"label": c, "x": h["t"], "y": h["h"]})
             outages = outages if outages is not None else data.get("outages")
     overlays = []
     if series:
-        overlays.append({"name": "horizontal", "title": "Horizontal position error of each run", "unit": "m",
+        overlays.append({"name": "horizontal", "title": "Horizontal position error of each run (forward filter)",
+                         "unit": "m",
                          "xlabel": "s since the start of the run", "series": series})
     params = table.get("parameters") or {}
     alphas = [(params.get(c) or {}).get("alpha") for c in columns]
@@ -114,12 +119,12 @@ def table_sections(run_dir: Path, table: Mapping) -> tuple[str, list[Section], l
         p = params.get(c)
         status = Cell(f"failed: {errors[c]}", cls="bad") if c in errors else Cell("ok", cls="ok")
         name = Cell(f"{c} (best)" if c == best else c, cls="best" if c == best else "")
-        run_rows.append([name, Cell(_filter_text(filters.get(c))), Cell(_params_text(p)), status,
-                         *[_metric_cell(table, k, c) for k in keys],
+        run_rows.append([name, Cell(_filter_text(filters.get(c))), *([Cell(_params_text(p))] if params else []),
+                         status, *[_metric_cell(table, k, c) for k in keys],
                          Cell(str(dirs.get(c, "—")), href=_run_link(run_dir, dirs.get(c)))])
     if run_rows:
-        head = ["Run", "Filter", "Parameters", "Status", *[str(metrics[k].get("label", k)) for k in keys],
-                "Output folder"]
+        head = ["Run", "Filter", *(["Parameters"] if params else []), "Status",
+                *[str(metrics[k].get("label", k)) for k in keys], "Output folder"]
         sec = Section("runs", "Runs", [TableData(head, run_rows, "One row per run; click a header to sort",
                                                  sortable=True)])
         if table.get("reused"):
@@ -127,6 +132,42 @@ def table_sections(run_dir: Path, table: Mapping) -> tuple[str, list[Section], l
         sections.append(sec)
     warnings = [f"{name}: {err}" for name, err in errors.items()]
     return kind, sections, warnings, _overlays(run_dir, table, kind)
+
+
+STATISTICS = {"rms": "RMS", "max": "max", "p95": "95th percentile"}
+OPERATOR_SIGNS = {"<=": "≤", ">=": "≥", "<": "<", ">": ">"}
+
+
+def threshold_label(text: str) -> str:
+    """'rms.position_enu_m[0] <= 1.0' -> 'East position (m) RMS ≤ 1.0' (the text itself when not a
+    known metric)."""
+    from insgnss_cli.commands.score import parse_threshold
+
+    try:
+        t = parse_threshold(text)
+    except ValueError:
+        return text
+    path, prefix = t.path, ""
+    if path.startswith("smoothed."):
+        path, prefix = path[len("smoothed."):], "smoothed "
+    stat, _, quantity = path.partition(".")
+    if t.index is not None and quantity in COMPONENTS and t.index < len(COMPONENTS[quantity]):
+        quantity = f"{quantity}.{COMPONENTS[quantity][t.index]}"
+    rows = {k: label for label, k in ERROR_ROWS}
+    if stat in STATISTICS and quantity in rows:
+        name, unit = _unit(rows[quantity])
+        name = f"{name} {STATISTICS[stat]}"
+    elif path in dict(COMPARISON_METRICS):
+        name, unit = _unit(dict(COMPARISON_METRICS)[path])
+    else:
+        return text
+    return f"{prefix}{name} {OPERATOR_SIGNS[t.op]} {t.limit:g} {unit}".strip()
+
+
+def _unit(label: str) -> tuple[str, str]:
+    """'East position (m)' -> ('East position', 'm')."""
+    m = re.fullmatch(r"(.*) \((.*)\)", label)
+    return (m[1], m[2]) if m else (label, "")
 
 
 def scorecard_sections(run_dir: Path, card: Mapping) -> tuple[list[Section], list[str]]:
@@ -156,6 +197,7 @@ def scorecard_sections(run_dir: Path, card: Mapping) -> tuple[list[Section], lis
             warnings.append(f"{r.get('trial')} / {r.get('config')}: {r['error']}")
         warnings += [f"{r.get('trial')} / {r.get('config')}: {c['message']}" for c in checks
                      if not c.get("passed") and c.get("message")]
-    table = TableData(["Trial", "Config", "Status", *thresholds], rows, "One row per run, one column per threshold; "
-                      "click a header to sort", sortable=True)
-    return [summary, Section("scorecard", "Scorecard", [table])], list(dict.fromkeys(warnings))
+    table = TableData(["Trial", "Config", "Status", *[threshold_label(t) for t in thresholds]], rows,
+                      "One row per run, one column per threshold; click a header to sort", sortable=True)
+    written = Section("thresholds", "Thresholds as written in the batch file", items=thresholds, collapsed=True)
+    return [summary, Section("scorecard", "Scorecard", [table]), written], list(dict.fromkeys(warnings))

@@ -1,6 +1,7 @@
 /* insgnss report.html: interactive plots (uPlot, inlined) and sortable tables. Reads the JSON of
    <script id="plot-data">; draws nothing it cannot find. Every plot of a page shares its time axis:
    a zoom (drag, wheel) or pan (shift + drag) on one sets the same range on all; double-click resets.
+   Plots are built as they come near the screen (#all: at once; printing builds them all).
    window.__insgnss exposes the plots' x ranges so that a test script can zoom and read them back. */
 (function () {
   "use strict";
@@ -334,7 +335,7 @@
       u.setSize({width: w || width(el), height: u.height});
     });
   }
-  window.addEventListener("beforeprint", function () { fitAll(680); });
+  window.addEventListener("beforeprint", function () { api.buildAll(); fitAll(680); });
   window.addEventListener("afterprint", function () { fitAll(); });
   var resizing = null;
   window.addEventListener("resize", function () { clearTimeout(resizing); resizing = setTimeout(function () { fitAll(); }, 150); });
@@ -351,6 +352,7 @@
       stage("errors");
       if (sEl) statePlots(sEl);
       if (oEl) overlays(oEl);
+      if (location.hash === "#all") api.buildAll();  // every plot at once (screenshots, printing)
       sortable();
       stage("rest");
     } finally {
