@@ -203,7 +203,8 @@ def _figures(report: Mapping) -> list[Figure]:
     if outages:
         worst = [o.get("max_horizontal_drift_m") for o in outages if isinstance(o, Mapping)]
         worst = [w for w in worst if w is not None]
-        note = f"RMS over {len(outages)} outages" + (f"; worst {max(worst):.2f} m" if worst else "")
+        plural = "s" if len(outages) != 1 else ""
+        note = f"RMS over {len(outages)} outage{plural}" + (f"; worst {max(worst):.2f} m" if worst else "")
         figs.append(Figure("Outage horizontal drift", [(n, _value(r, "outage_horizontal_drift_rms_m", "m", parent=p))
                                                        for n, r, p in runs], note, probe="fig-outage"))
     else:
