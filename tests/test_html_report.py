@@ -6,12 +6,12 @@ import copy
 import json
 import re
 import shutil
-import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cdp import CHROMIUM
 from conftest import demo_run  # the one demo run both test files share
 
 from insgnss_cli.errors import InputError
@@ -21,8 +21,6 @@ from insgnss_cli.evaluate.metrics import ErrorSeries
 from insgnss_cli.evaluate.plotdata import PLOTDATA_FILE, bucket_edges, envelope, plot_data, write_plot_data
 
 ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM = next((p for p in (shutil.which("chromium"), shutil.which("chromium-browser"), "/usr/bin/chromium")
-                 if p and Path(p).exists()), None)
 # Any reference that would make the page fetch something: src/href/srcset/action/poster, CSS url()/@import.
 REMOTE = re.compile(r"""(?:src|href|srcset|action|poster|data)\s*=\s*["']?\s*(?:https?:)?//"""
                     r"""|url\(\s*["']?\s*(?:https?:)?//|@import""", re.IGNORECASE)
@@ -272,58 +270,25 @@ def test_bad_folders_are_input_errors(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# Chromium: the page renders and asks for nothing
-
-
-def _page_requests(net_log: Path) -> tuple[list[str], list[str]]:
-    """(URLs the page asked for, URLs Chromium itself asked for) from a --log-net-log file.
-
-    A page request carries the page as initiator ("null" for a file:// page) and a file:// network
-    isolation key; the browser's own background requests (Google account/NTP probes, which
-    --host-resolver-rules keeps from resolving) have initiator "not an origin".
-    """
-    text = net_log.read_text(encoding="utf-8", errors="replace").rstrip().rstrip(",")
-    if not text.endswith("}"):  # Chromium may stop before closing the JSON
-        text = text.rstrip(",\n") + "]}"
-    log = json.loads(text)
-    names = {v: k for k, v in log["constants"]["logEventTypes"].items()}
-    requests: dict[int, dict] = {}  # net-log source id -> the params its events carry
-    for e in log.get("events", []):
-        if names.get(e.get("type")) in ("URL_REQUEST_START_JOB", "REQUEST_ALIVE", "CORS_REQUEST"):
-            requests.setdefault(e["source"]["id"], {}).update(e.get("params") or {})
-    page, browser = [], []
-    for p in requests.values():
-        if "url" not in p:
-            continue
-        own = p.get("initiator") == "not an origin" and "file://" not in str(p.get("network_isolation_key", ""))
-        (browser if own else page).append(p["url"])
-    return page, browser
-
-
-def _chromium(url: str, tmp_path: Path, *extra: str) -> subprocess.CompletedProcess:
-    """Headless Chromium at 1280 px width with every host unresolvable and a network log."""
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           "--disable-default-apps", "--no-pings", "--disable-domain-reliability",
-           "--disable-features=NetworkTimeServiceQuerying,OptimizationHints,MediaRouter,Translate",
-           "--host-resolver-rules=MAP * ~NOTFOUND", f"--user-data-dir={tmp_path / 'profile'}",
-           f"--log-net-log={tmp_path / 'net.json'}", "--window-size=1280,800", *extra, url]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-
-
-def _selftest(page: Path, tmp_path: Path) -> dict:
-    """The page's own #selftest read-out (templates/report.js): probe positions, the x ranges before
-    and after a scripted zoom and a wheel turn, the text a reader sees, the render time."""
-    res = _chromium(page.resolve().as_uri() + "#selftest", tmp_path, "--virtual-time-budget=15000", "--dump-dom")
-    m = re.search(r'<pre id="insgnss-selftest">(.*?)</pre>', res.stdout, re.S)
-    assert m, f"no self-test read-out (exit {res.returncode}): {res.stderr[-2000:]}"
-    import html as html_lib
-
-    return json.loads(html_lib.unescape(m.group(1)))
-
+# Chromium (DevTools protocol, tests/cdp.py): the first screen, zoom, visible text, speed, no request
 
 chromium_only = pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed (Debian package `chromium`); "
                                    "the headless-render checks of report.html need it")
+
+
+def _selftest(page_file: Path, tmp_path: Path) -> tuple[dict, list[str], float, bytes]:
+    """(the page's own read-out, every URL it requested, wall seconds from navigation to ready, a
+    screenshot of the first screen) at a 1280×800 viewport (templates/report.js ``__insgnss.selftest``)."""
+    from cdp import Page
+
+    with Page(tmp_path / "profile") as page:
+        t = time.perf_counter()
+        page.open(page_file.resolve().as_uri())
+        page.wait_for("window.__insgnss && window.__insgnss.ready")
+        wall = time.perf_counter() - t
+        shot = page.screenshot()
+        out = page.evaluate("window.__insgnss.selftest()")
+        return out, page.requests(), wall, shot
 
 
 def _raw_keys(report: dict) -> set[str]:
@@ -336,16 +301,23 @@ def _raw_keys(report: dict) -> set[str]:
 
 
 @chromium_only
-def test_first_screen_zoom_and_visible_text_in_chromium(demo: Path, demo_html: tuple[Path, str],
-                                                        tmp_path: Path) -> None:
+def test_first_screen_zoom_visible_text_and_no_request_in_chromium(demo: Path, demo_html: tuple[Path, str],
+                                                                   tmp_path: Path) -> None:
+    import io
+
+    from PIL import Image
+
     path, _ = demo_html
-    out = _selftest(path, tmp_path)
-    assert out["viewport"][0] == 1280
+    out, requested, _, shot = _selftest(path, tmp_path)
+    assert out["viewport"] == [1280, 800]
+    img = np.asarray(Image.open(io.BytesIO(shot)).convert("RGB"))
+    assert img.shape[:2] == (800, 1280) and len(np.unique(img.reshape(-1, 3), axis=0)) > 50
+    assert np.abs(img[20, 600].astype(int) - (0x1F, 0x3B, 0x57)).max() < 10  # the header band: the CSS applied
     # the verdict and every headline figure lie inside the first 1280×800 screen
     for probe in ("what", "verdict", "fig-horizontal", "fig-vertical", "fig-outage", "fig-nees"):
         left, top, right, bottom = out["rects"][probe]
         assert 0 <= left < right <= 1280 and 0 <= top < bottom <= 800, (probe, out["rects"][probe])
-    assert "Healthy" in out["text"] and "Horizontal position RMS".upper() in out["text"].upper()
+    assert "Healthy" in out["text"] and "HORIZONTAL POSITION RMS" in out["text"].upper()
     # a scripted zoom on the position-error plot sets its x range and every linked plot's
     assert out["zoom_plot"] == "pos_e"
     (b0, b1), (a0, a1), (w0, w1) = out["before"], out["after"], out["wheel"]
@@ -359,37 +331,19 @@ def test_first_screen_zoom_and_visible_text_in_chromium(demo: Path, demo_html: t
     seen = sorted(k for k in _raw_keys(report) if re.search(rf"(?<![\w.]){re.escape(k)}(?![\w])", text))
     assert not seen, seen
     assert "Run details (report.json fields)" in text and "ukf_cholesky_repairs" not in text
-
-
-@chromium_only
-def test_chromium_renders_the_report_and_nothing_leaves_the_page(demo_html: tuple[Path, str], tmp_path: Path) -> None:
-    from PIL import Image
-
-    path, _ = demo_html
-    shot = tmp_path / "shot.png"
-    res = _chromium(path.resolve().as_uri(), tmp_path, f"--screenshot={shot}", "--virtual-time-budget=5000")
-    assert shot.is_file(), f"no screenshot (exit {res.returncode}): {res.stderr[-2000:]}"
-    img = np.asarray(Image.open(shot).convert("RGB"))
-    assert img.shape[1] == 1280
-    colours = len(np.unique(img.reshape(-1, 3), axis=0))
-    assert img.std() > 20 and colours > 50, (img.std(), colours)
-    # The header band is the page's dark blue: the CSS was applied.
-    assert np.abs(img[20, 600].astype(int) - (0x1F, 0x3B, 0x57)).max() < 10
-    page, _ = _page_requests(tmp_path / "net.json")
-    bad = [u for u in page if not u.startswith(("data:", "file:"))]
-    assert not bad, f"the page requested {bad}"
+    # the page asked for nothing but itself
+    assert requested and all(u.startswith(("file:", "data:", "about:")) for u in requested), requested
 
 
 @chromium_only
 def test_a_one_hour_report_renders_in_under_3_s(long_run: Path, tmp_path: Path) -> None:
-    """The synthetic 1 h 200 Hz run (worst case: errors at every epoch): navigation start to the
-    first screen drawn, and every plot below it built, as the page measures it (performance.now;
-    Chromium's virtual time lets timers skip, not scripts)."""
+    """The synthetic 1 h 200 Hz run (worst case: errors at every epoch): navigation to the first
+    screen drawn, then every plot below it built at once (a reader scrolling builds them one by
+    one), wall clock."""
     page = write_html_report(long_run)
-    t = time.perf_counter()
-    out = _selftest(page, tmp_path)
-    wall = time.perf_counter() - t
-    # first screen drawn; then every plot below it built at once (a reader scrolling builds them one by one)
+    out, requested, wall, _ = _selftest(page, tmp_path)
+    assert len(out["pending_at_ready"]) >= 10  # the plots below the first screen wait for the reader
     assert out["page_ms"] < 3000 and out["page_ms"] + out["build_all_ms"] < 3000, (out["page_ms"],
                                                                                    out["build_all_ms"], wall)
     assert out["after"] != out["before"]
+    assert all(u.startswith(("file:", "data:", "about:")) for u in requested), requested

@@ -2,7 +2,8 @@
    <script id="plot-data">; draws nothing it cannot find. Every plot of a page shares its time axis:
    a zoom (drag, wheel) or pan (shift + drag) on one sets the same range on all; double-click resets.
    Plots are built as they come near the screen (#all: at once; printing builds them all).
-   window.__insgnss exposes the plots' x ranges so that a test script can zoom and read them back. */
+   window.__insgnss exposes the plots' x ranges so that a test script can zoom and read them back
+   (__insgnss.selftest()). */
 (function () {
   "use strict";
   var T0 = performance.now();
@@ -291,43 +292,40 @@
     });
   }
 
-  function selftest() {  // #selftest: what a headless test reads back (positions, ranges, visible text)
-    var out = {viewport: [innerWidth, innerHeight], plots: api.names(), render_ms: api.render_ms, page_ms: api.page_ms,
-               stages: api.stages, start_ms: T0,
-               rects: {}, text: document.body.innerText};
+  /* For tests (headless Chromium): what a reader's first screen holds, the x ranges before and
+     after a scripted zoom and a wheel turn, the visible text, and how long the page took. */
+  api.selftest = function () {
+    var out = {viewport: [innerWidth, innerHeight], page_ms: api.page_ms, render_ms: api.render_ms,
+               stages: api.stages, rects: {}, text: document.body.innerText, pending_at_ready: Object.keys(pending)};
     Array.prototype.forEach.call(document.querySelectorAll("[data-probe]"), function (e) {
       var r = e.getBoundingClientRect();
       out.rects[e.dataset.probe] = [r.left, r.top, r.right, r.bottom];
     });
-    function done() {
-      var pre = document.createElement("pre");
-      pre.id = "insgnss-selftest";
-      pre.textContent = JSON.stringify(out);
-      document.body.appendChild(pre);
-    }
+    function later(f, ms) { return new Promise(function (ok) { setTimeout(function () { ok(f()); }, ms === undefined ? 50 : ms); }); }
     var t = performance.now();
-    out.pending_at_ready = Object.keys(pending);
-    api.buildAll();
-    out.build_all_ms = performance.now() - t;  // the plots below the first screen, built at once
-    out.plots = api.names();
-    var name = plots.pos_e ? "pos_e" : plots.horizontal ? "horizontal" : api.names()[0];
-    if (!name) return done();
-    setTimeout(function () {  // uPlot commits scale changes in a microtask
+    api.buildAll();  // every plot below the first screen at once; uPlot draws them in a microtask
+    var name;
+    return later(function () {
+      out.build_all_ms = performance.now() - t;
+      out.plots = api.names();
+      name = plots.pos_e ? "pos_e" : plots.horizontal ? "horizontal" : api.names()[0];
+    }, 0).then(function () {
+      if (!name) return;
       var x = plots[name].data[0], a = x[0], b = x[x.length - 1];
       out.zoom_plot = name;
       out.before = api.range(name);
       out.asked = [a + 0.25 * (b - a), a + 0.5 * (b - a)];
       api.zoom(name, out.asked[0], out.asked[1]);
-      setTimeout(function () {
+    }).then(function () {
+      return name && later(function () {  // uPlot commits scale changes in a microtask
         out.after = api.range(name);
         out.linked = api.names().filter(function (k) { return k !== name; }).map(function (k) { return [k, api.range(k)]; });
         var over = plots[name].over, r = over.getBoundingClientRect();  // a wheel turn over the plot, as a user zooms
         over.dispatchEvent(new WheelEvent("wheel", {deltaY: -100, clientX: r.left + r.width / 2,
                                                     clientY: r.top + r.height / 2, bubbles: true, cancelable: true}));
-        setTimeout(function () { out.wheel = api.range(name); done(); }, 50);
-      }, 50);
-    }, 50);
-  }
+      });
+    }).then(function () { return later(function () { if (name) out.wheel = api.range(name); return out; }); });
+  };
 
   function fitAll(w) {
     Object.keys(plots).forEach(function (k) {
@@ -361,7 +359,6 @@
           api.render_ms = performance.now() - T0;  // this script: data parsed, plots built and drawn
           api.page_ms = performance.now();  // since navigation started: the page as a whole
           api.ready = true;
-          if (location.hash === "#selftest") selftest();
         }, 0);
       });
     }
