@@ -192,7 +192,7 @@ def _long_run(demo: Path, dest: Path, hours: float = 1.0, rate_hz: float = 200.0
     dest.mkdir(parents=True)
     report = json.loads((demo / "report.json").read_text())
     (dest / "report.json").write_text(json.dumps(report))
-    write_plot_data(plot_data(sol, err, t[0], windows), dest / PLOTDATA_FILE)
+    write_plot_data(plot_data(sol, err, t[0], windows, [(t[0] + 100.0, t[0] + 160.0)]), dest / PLOTDATA_FILE)
     return dest
 
 
@@ -207,6 +207,18 @@ def test_a_one_hour_200hz_report_stays_under_5_mb(long_run: Path) -> None:
     assert size < 5e6, f"{size / 1e6:.2f} MB"
     data = json.loads((run / PLOTDATA_FILE).read_text())
     assert len(data["outages"]) == 11 and all(len(data[k]["t"]) < 13_000 for k in ("pos", "vel", "att", "state"))
+    assert data["visibility"] == [[100.0, 160.0]] and data["outages"][0] == [300.0, 320.0]
+
+
+def test_a_damaged_plotdata_is_said_and_the_page_still_renders(demo: Path, tmp_path: Path) -> None:
+    report = json.loads((demo / "report.json").read_text())
+    run = _copy_run(demo, tmp_path / "run", report)
+    (run / PLOTDATA_FILE).write_text('{"pos": NaN}')
+    html = render_html(run)
+    assert "plotdata.json is unreadable" in html and "no interactive plots" in html
+    assert 'type="application/json" id="plot-data"' not in html and "Errors against the reference" in html
+    (run / PLOTDATA_FILE).unlink()
+    assert "no plotdata.json in the run folder: no interactive plots" in render_html(run)
 
 
 def test_no_reference_run(demo: Path, tmp_path: Path) -> None:

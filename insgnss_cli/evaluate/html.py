@@ -165,9 +165,9 @@ def _process_context(run_dir: Path) -> dict:
     sol = run_dir / "solution.h5"
     span, last = _solution_rows(sol) if sol.is_file() else (None, {})
     sol_attrs = _h5_attrs(sol) if sol.is_file() else {}
-    plot = read_plot_data(run_dir)
-    if plot is None:
-        notes.append(f"no {'plotdata.json' if sol.is_file() else 'solution'} in the run folder: no interactive plots")
+    plot, problem = read_plot_data(run_dir)
+    if problem:
+        notes.append(f"{problem}: no interactive plots")
     summary = htmlrun.summary(report, span, htmlrun.trial_label(report, config),
                               str(sol_attrs["config_path"]) if sol_attrs.get("config_path") else None)
     return {"title": htmlrun.filter_title(report), "summary": summary,

@@ -60,9 +60,10 @@ def _overlays(run_dir: Path, table: Mapping, kind: str) -> dict | None:
     dirs = table.get("output_dirs") or {}
     series, outages = [], None
     for c in columns:
-        data = read_plot_data(run_dir / str(dirs[c])) if dirs.get(c) else None
+        data = read_plot_data(run_dir / str(dirs[c]))[0] if dirs.get(c) else None
         h = (data or {}).get("forward_horizontal") or (data or {}).get("horizontal")  # the filter's own, as the table
-        if isinstance(h, Mapping):
+        if isinstance(h, Mapping) and isinstance(h.get("t"), list) and isinstance(h.get("h"), list) \
+                and len(h["t"]) == len(h["h"]):
             series.append({"label": c, "x": h["t"], "y": h["h"]})
             outages = outages if outages is not None else data.get("outages")
     overlays = []

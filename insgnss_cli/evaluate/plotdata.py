@@ -193,10 +193,20 @@ def write_plot_data(data: Mapping, path: Path) -> Path:
     return Path(path)
 
 
-def read_plot_data(run_dir: Path) -> dict | None:
-    """A run folder's ``plotdata.json`` (None when absent or unreadable: the page says so)."""
+def _no_constant(name: str) -> None:
+    raise ValueError(f"{name} is not JSON")
+
+
+def read_plot_data(run_dir: Path) -> tuple[dict | None, str | None]:
+    """(a run folder's ``plotdata.json``, None) or (None, why it cannot be used): absent, not JSON
+    (NaN/Infinity included), not an object."""
+    path = Path(run_dir) / PLOTDATA_FILE
+    if not path.is_file():
+        return None, f"no {PLOTDATA_FILE} in the run folder"
     try:
-        data = json.loads((Path(run_dir) / PLOTDATA_FILE).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
+        data = json.loads(path.read_text(encoding="utf-8"), parse_constant=_no_constant)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        return None, f"{PLOTDATA_FILE} is unreadable ({exc})"
+    if not isinstance(data, dict):
+        return None, f"{PLOTDATA_FILE} is not a JSON object"
+    return data, None

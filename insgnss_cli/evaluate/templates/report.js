@@ -1,5 +1,5 @@
 /* insgnss report.html: interactive plots (uPlot, inlined) and sortable tables. Reads the JSON of
-   <script id="plot-data">; draws nothing it cannot find. Every plot of a page shares its time axis:
+   the element #plot-data; draws nothing it cannot find. Every plot of a page shares its time axis:
    a zoom (drag, wheel) or pan (shift + drag) on one sets the same range on all; double-click resets.
    Plots are built as they come near the screen (#all: at once; printing builds them all).
    window.__insgnss exposes the plots' x ranges so that a test script can zoom and read them back
