@@ -359,3 +359,23 @@ def test_a_one_hour_report_renders_in_under_3_s(long_run: Path, tmp_path: Path) 
                                                                                    out["build_all_ms"], wall)
     assert out["after"] != out["before"]
     assert all(u.startswith(("file:", "data:", "about:")) for u in requested), requested
+
+
+@chromium_only
+def test_compare_table_sorts_by_a_clicked_column_in_chromium(tmp_path: Path) -> None:
+    from cdp import Page
+
+    values = {"a": 0.9, "b": 0.3, "c": None, "d": 0.6}
+    table = {"columns": list(values), "filters": {}, "errors": {"c": "bad config"}, "reused": [], "output_dirs": {},
+             "metrics": {"rms.position_enu_m.east": {"label": "East position RMS (m)", "values": values}},
+             "rows": ["rms.position_enu_m.east"]}
+    (tmp_path / "table.json").write_text(json.dumps(table))
+    page_file = write_html_report(tmp_path, kind="table")
+    order = """(() => { const t = document.querySelector('table.sortable');
+        [...t.tHead.rows[0].cells].find(c => c.textContent.startsWith('East position RMS')).click();
+        return [...t.tBodies[0].rows].map(r => r.cells[0].textContent); })()"""
+    with Page(tmp_path / "profile") as page:
+        page.open(page_file.resolve().as_uri())
+        page.wait_for("window.__insgnss && window.__insgnss.ready")
+        assert page.evaluate(order) == ["b", "d", "a", "c"]  # by value; the failed run (no value) last
+        assert page.evaluate(order) == ["a", "d", "b", "c"]  # again: reversed
