@@ -124,7 +124,7 @@ class RunOutputs:
         cfg = self.cfg
         errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs, self.warnings)
         self.file.write("solution", solution)
-        self.plotdata = self._plot_data(solution, errors)
+        self.plotdata = {**self._plot_data(solution, errors), "solution": "smoothed"}
         s_report = build_report(self.filter_info, errors, drifts, {}, t0=self.t0, skip_s=cfg.output.skip_s)
         self.smoothed = {"report": {k: s_report[k] for k in SMOOTHED_FIELDS},
                          "visibility": visibility_windows_report(cfg.gnss.visibility, errors, self.t0),
@@ -137,7 +137,7 @@ class RunOutputs:
         solution = self.forward["solution"] if not self.smoothing else self.file.read("forward")
         errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs, self.warnings)
         if self.smoothed is None:
-            self.plotdata = self._plot_data(solution, errors)
+            self.plotdata = {**self._plot_data(solution, errors), "solution": "forward"}
         elif errors is not None and self.plotdata is not None:  # the forward run's drift, drawn under the smoothed
             spans = self.windows_abs + self._visibility_abs()
             self.plotdata["forward_horizontal"] = error_plots(errors, self.t0, spans)["horizontal"]

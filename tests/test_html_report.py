@@ -76,6 +76,7 @@ def test_demo_report_has_summary_tables_plots_config_and_provenance(demo: Path, 
     # the plot data is the run's plotdata.json, and its error series are the report's errors
     data = _plot_json(html)
     assert data == json.loads((demo / PLOTDATA_FILE).read_text())
+    assert data["solution"] == "forward" and "Errors of the forward filter against the reference" in html
     e = np.array(data["pos"]["e"], dtype=float)
     assert np.nanmax(np.abs(e)) == pytest.approx(report["max"]["position_enu_m"][0], abs=1e-3)
 

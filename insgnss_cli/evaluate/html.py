@@ -172,7 +172,9 @@ def _process_context(run_dir: Path) -> dict:
                               str(sol_attrs["config_path"]) if sol_attrs.get("config_path") else None)
     return {"title": htmlrun.filter_title(report), "summary": summary,
             "sections": htmlrun.sections(report, last or None), "warnings": htmlrun.collect_warnings(report) + notes,
-            "plot_data": plot, "has_errors": bool(plot and plot.get("pos")), "provenance": prov, "config": config}
+            "plot_data": plot, "has_errors": bool(plot and plot.get("pos")), "provenance": prov, "config": config,
+            "plotted": {"smoothed": "the smoothed solution", "forward": "the forward filter"}.get(
+                str((plot or {}).get("solution")), "the solution")}
 
 
 def _table_context(run_dir: Path, where: Path) -> dict:
@@ -197,10 +199,11 @@ def build_context(run_dir: Path, kind: str = "process") -> dict:
         kind = detect_kind(run_dir)
     folder = final_folder(run_dir.resolve())
     if kind == "process":
-        ctx = {"summary": None, "provenance": [], "config": None, "has_errors": False, **_process_context(run_dir)}
+        ctx = {"summary": None, "provenance": [], "config": None, "has_errors": False, "plotted": "",
+               **_process_context(run_dir)}
     elif kind == "table":
         # links to the runs resolve in the folder the page is published to
-        ctx = {"summary": None, "provenance": [], "config": None, "has_errors": False,
+        ctx = {"summary": None, "provenance": [], "config": None, "has_errors": False, "plotted": "",
                **_table_context(run_dir, folder)}
     else:
         raise InputError(f"unknown report kind {kind!r} (known: process, table, auto)")
