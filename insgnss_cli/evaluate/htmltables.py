@@ -140,7 +140,7 @@ OPERATOR_SIGNS = {"<=": "≤", ">=": "≥", "<": "<", ">": ">"}
 
 
 def threshold_label(text: str) -> str:
-    """'rms.position_enu_m[0] <= 1.0' -> 'East position (m) RMS ≤ 1.0' (the text itself when not a
+    """'rms.position_enu_m[0] <= 1.0' -> 'East position RMS ≤ 1 m' (the text itself when not a
     known metric)."""
     from insgnss_cli.commands.score import parse_threshold
 
@@ -148,9 +148,9 @@ def threshold_label(text: str) -> str:
         t = parse_threshold(text)
     except ValueError:
         return text
-    path, prefix = t.path, ""
+    path, suffix = t.path, ""
     if path.startswith("smoothed."):
-        path, prefix = path[len("smoothed."):], "smoothed "
+        path, suffix = path[len("smoothed."):], " (smoothed)"
     stat, _, quantity = path.partition(".")
     if t.index is not None and quantity in COMPONENTS and t.index < len(COMPONENTS[quantity]):
         quantity = f"{quantity}.{COMPONENTS[quantity][t.index]}"
@@ -162,7 +162,7 @@ def threshold_label(text: str) -> str:
         name, unit = _unit(dict(COMPARISON_METRICS)[path])
     else:
         return text
-    return f"{prefix}{name} {OPERATOR_SIGNS[t.op]} {t.limit:g} {unit}".strip()
+    return f"{name}{suffix} {OPERATOR_SIGNS[t.op]} {t.limit:g} {unit}".strip()
 
 
 def _unit(label: str) -> tuple[str, str]:
