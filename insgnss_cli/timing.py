@@ -41,14 +41,18 @@ def gps_utc_offset_s(t_gps: float) -> int:
     return leap
 
 
-def describe_gps_time(t_gps: float) -> str:
-    """'GPS week 2200 sow 345600.000 (2022-03-06 23:59:42 UTC)' for messages a user reads."""
+def utc_of(t_gps: float):
+    """The UTC ``datetime`` of GPS time ``t_gps`` (leap seconds of :func:`gps_utc_offset_s`)."""
     import datetime
 
+    return datetime.datetime.fromtimestamp(float(t_gps) + GPS_EPOCH_MINUS_UNIX_EPOCH_S - gps_utc_offset_s(t_gps),
+                                           datetime.timezone.utc)
+
+
+def describe_gps_time(t_gps: float) -> str:
+    """'GPS week 2200 sow 345600.000 (2022-03-06 23:59:42 UTC)' for messages a user reads."""
     week, sow = week_seconds(float(t_gps))
-    utc = datetime.datetime.fromtimestamp(float(t_gps) + GPS_EPOCH_MINUS_UNIX_EPOCH_S - gps_utc_offset_s(t_gps),
-                                          datetime.timezone.utc)
-    return f"GPS week {int(week)} sow {float(sow):.3f} ({utc:%Y-%m-%d %H:%M:%S} UTC)"
+    return f"GPS week {int(week)} sow {float(sow):.3f} ({utc_of(t_gps):%Y-%m-%d %H:%M:%S} UTC)"
 
 
 @dataclass

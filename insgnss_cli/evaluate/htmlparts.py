@@ -105,16 +105,6 @@ def kv_table(obj: Mapping | None, caption: str = "", reasons: Mapping | None = N
     return TableData(["Field", "Value"], rows, caption)
 
 
-def dict_rows_table(entries: Sequence[Mapping], caption: str = "", first: Sequence[str] = ()) -> TableData | None:
-    """A table of a list of objects, one row each: columns ``first`` then any other keys seen."""
-    if not entries:
-        return None
-    keys = list(first) + sorted({k for e in entries for k in e} - set(first))
-    keys = [k for k in keys if any(k in e for e in entries) and not k.endswith("_reason")]
-    rows = [[Cell(str(i + 1), cls="num")] + [_entry_cell(e, k) for k in keys] for i, e in enumerate(entries)]
-    return TableData(["#", *keys], rows, caption)
-
-
 def _entry_cell(entry: Mapping, key: str) -> Cell:
     if key not in entry:
         return Cell("")

@@ -102,14 +102,10 @@ class Summary:
 
 def describe_time(t_gps: float) -> tuple[str, str]:
     """(UTC text, GPS week/seconds text) of a GPS time."""
-    import datetime
-
-    from insgnss_cli.timing import GPS_EPOCH_MINUS_UNIX_EPOCH_S, gps_utc_offset_s, week_seconds
+    from insgnss_cli.timing import utc_of, week_seconds
 
     week, sow = week_seconds(float(t_gps))
-    utc = datetime.datetime.fromtimestamp(float(t_gps) + GPS_EPOCH_MINUS_UNIX_EPOCH_S - gps_utc_offset_s(t_gps),
-                                          datetime.timezone.utc)
-    return f"{utc:%Y-%m-%d %H:%M:%S} UTC", f"GPS week {int(week)}, {float(sow):.1f} s"
+    return f"{utc_of(t_gps):%Y-%m-%d %H:%M:%S} UTC", f"GPS week {int(week)}, {float(sow):.1f} s"
 
 
 def _duration(seconds: float) -> str:
