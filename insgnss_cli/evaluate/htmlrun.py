@@ -89,6 +89,7 @@ class Figure:
     values: list[tuple[str, str]]  # (which run, text)
     note: str = ""
     probe: str = ""
+    compact: bool = False  # several numbers per line: a smaller type
 
 
 @dataclass
@@ -212,7 +213,7 @@ def _figures(report: Mapping) -> list[Figure]:
                  if isinstance(v := blocks.get(b), Mapping) and v.get("fraction_within") is not None]
         nees.append((n, " · ".join(parts) if parts else "— (no reference or no covariance)"))
     figs.append(Figure("NEES within its 95 % interval", nees, "epochs inside the χ² interval; 95 % is consistent",
-                       probe="fig-nees"))
+                       probe="fig-nees", compact=True))
     carrier = _mapping(report.get("carrier"))
     if carrier.get("mode"):
         fixed, flt = carrier.get("fixed_fraction"), carrier.get("float_fraction")

@@ -249,9 +249,14 @@
       : SIGMA_CLASSES.map(function (c) { return [c[1], c[2]]; });
     items.push(["#000", "GNSS outage"]);
     if ((D.visibility || []).length) items.push(["#7b4fc8", "visibility cut"]);
-    legend.innerHTML = (tr.status ? "Colour: fix status. " : "Colour: horizontal 1σ. ") + items.map(function (it) {
-      return '<span><i style="background:' + it[0] + '"></i>' + it[1] + "</span>";
-    }).join("");
+    legend.appendChild(document.createTextNode(tr.status ? "Colour: fix status. " : "Colour: horizontal 1σ. "));
+    items.forEach(function (it) {  // text nodes only: names from the data file are never markup
+      var span = document.createElement("span"), swatch = document.createElement("i");
+      swatch.style.background = it[0];
+      span.appendChild(swatch);
+      span.appendChild(document.createTextNode(it[1]));
+      legend.appendChild(span);
+    });
     el.appendChild(legend);
     return {highlight: function (a, b) {
       var x = tr.t, full = a <= x[0] && b >= x[x.length - 1];
