@@ -89,6 +89,13 @@ class Page:
 
         return base64.b64decode(self.call("Page.captureScreenshot", {"format": "png"}, self.session)["data"])
 
+    def pdf(self) -> bytes:
+        """The page printed as the browser's print does (print media, CSS page size)."""
+        import base64
+
+        res = self.call("Page.printToPDF", {"preferCSSPageSize": True, "printBackground": False}, self.session)
+        return base64.b64decode(res["data"])
+
     def requests(self) -> list[str]:
         """Every URL the page asked for (Network.requestWillBeSent)."""
         return [e["params"]["request"]["url"] for e in self.events if e.get("method") == "Network.requestWillBeSent"]

@@ -380,3 +380,20 @@ def test_compare_table_sorts_by_a_clicked_column_in_chromium(tmp_path: Path) -> 
         page.wait_for("window.__insgnss && window.__insgnss.ready")
         assert page.evaluate(order) == ["b", "d", "a", "c"]  # by value; the failed run (no value) last
         assert page.evaluate(order) == ["a", "d", "b", "c"]  # again: reversed
+
+
+@chromium_only
+def test_print_gives_a4_pages_with_every_plot(demo_html: tuple[Path, str], tmp_path: Path) -> None:
+    from cdp import Page
+
+    path, _ = demo_html
+    with Page(tmp_path / "profile") as page:
+        page.open(path.resolve().as_uri())
+        page.wait_for("window.__insgnss && window.__insgnss.ready")
+        assert page.evaluate("document.querySelectorAll('.uplot').length") < 12  # below the screen: not yet built
+        pdf = page.pdf()
+        assert page.evaluate("document.querySelectorAll('.uplot').length") == 12  # printing built them all
+    boxes = {tuple(round(float(v)) for v in m.split()) for m in re.findall(rb"/MediaBox\s*\[([^\]]*)\]", pdf)}
+    assert boxes == {(0, 0, 595, 842)}  # A4 in points
+    pages = len(re.findall(rb"/Type\s*/Page[^s]", pdf))
+    assert 3 <= pages <= 12, pages
