@@ -29,6 +29,7 @@ from insgnss_cli.evaluate.metrics import (
     p95_abs,
     rms,
 )
+from insgnss_cli.evaluate.reasons import null_reason
 from insgnss_cli.store import atomic_path
 
 # Components of the 3-vector report quantities, for metric keys like "rms.position_enu_m.east".
@@ -251,11 +252,9 @@ def _markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> 
 
 def why_null(report: Mapping, path: str) -> str:
     """Why the value at dotted ``path`` is null: no reference, no reference attitude, no GNSS
-    outages, ... — the reason the HTML report gives (:func:`html.null_reason`)."""
+    outages, ... — the reason the HTML report gives (:func:`reasons.null_reason`)."""
     if not report:
         return "run failed"
-    from insgnss_cli.evaluate.html import null_reason
-
     return null_reason(report, path)
 
 
@@ -323,8 +322,9 @@ def smoothed_view(report: Mapping) -> dict | None:
     return {**report, **report["smoothed"]} if report.get("smoothed") else None
 
 
-def _estimates_section(report: Mapping) -> list[str]:
-    """filter.estimate parameters and the TC inter-system biases, value ± 1σ."""
+def estimate_rows(report: Mapping) -> list[list[str]]:
+    """filter.estimate parameters and the TC inter-system biases: [name, value ± 1σ, unit] rows
+    (report.md and report.html)."""
     rows = []
     est = report.get("estimated") or {}
     for name in ("lever_arm", "imu_time_offset", "mounting"):
@@ -336,12 +336,18 @@ def _estimates_section(report: Mapping) -> list[str]:
             cell = ", ".join(f"{v:.4g} ± {s:.2g}" + ("" if o else " (not observable)")
                              for v, s, o in zip(vals, sigs, obs, strict=True))
             rows.append([name, cell, e["unit"]])
-    for system, e in (report.get("gnss", {}).get("isb_estimated_m") or {}).items():
+    for system, e in ((report.get("gnss") or {}).get("isb_estimated_m") or {}).items():
         rows.append([f"inter-system bias {system}", f"{e['value']:.3f} ± {e['sigma']:.2g}", "m"])
+    return rows
+
+
+def _estimates_section(report: Mapping) -> list[str]:
+    """filter.estimate parameters and the TC inter-system biases, value ± 1σ."""
+    rows = estimate_rows(report)
     if not rows:
         return []
     lines = ["", "## Estimated parameters", "", *_markdown_table(["Parameter", "Value ± 1σ", "Unit"], rows)]
-    return lines + [f"- {n}" for n in est.get("notes", [])]
+    return lines + [f"- {n}" for n in (report.get("estimated") or {}).get("notes", [])]
 
 
 def _health_section(report: Mapping) -> list[str]:
