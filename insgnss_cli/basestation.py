@@ -218,7 +218,7 @@ def decode_base(files: list[Path], given: tuple[np.ndarray, dict] | None, rover:
 
     ``rover`` are the rover's decoded groups: its ``/gnss/epochs`` must share an epoch with the base's.
     """
-    from insgnss_cli.convert import merge_ephemerides  # convert imports this module: here, not at the top
+    from insgnss_cli.decode.merge import merge_ephemerides
 
     names = ", ".join(Path(p).name for p in files)
     parts, report, warnings = decode(files)

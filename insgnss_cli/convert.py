@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from insgnss_cli.decode.merge import merge_ephemerides
 from insgnss_cli.decode.screen import screen_observations
 from insgnss_cli.errors import InputError
 from insgnss_cli.schema import Group
@@ -71,19 +72,6 @@ def sniff(path: Path) -> str:
     if sniff_rtcm(head):
         return "rtcm"
     return "novatel"
-
-
-def merge_ephemerides(a: Group, b: Group) -> Group:
-    """Rows of two ephemeris tables, one per (system, satellite, reference time)."""
-    import numpy as np
-
-    cols = {k: np.concatenate([a[k], b[k]]) for k in a.columns if k in b.columns}
-    t_key = "t_oe" if "t_oe" in cols else "t_b"
-    sys_col = cols.get("system", np.zeros(len(cols["prn"]), dtype=np.uint8))
-    keys = np.rec.fromarrays([sys_col, cols["prn"], cols[t_key]])
-    _, first = np.unique(keys, return_index=True)
-    first = np.sort(first)
-    return Group(a.name, {k: v[first] for k, v in cols.items()}, {**b.attrs, **a.attrs})
 
 
 def _gps_week(src: Sources, groups: dict[str, Group]) -> int | None:

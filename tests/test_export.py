@@ -12,18 +12,11 @@ import numpy as np
 import pytest
 from conftest import demo_run  # the one demo run both test files share
 
-from insgnss_cli.commands.export import (
-    GX_NS,
-    KML_NS,
-    Q_DR,
-    Q_SINGLE,
-    calendar_strings,
-    decimation,
-    export_solution,
-    gps_minus_utc,
-    read_track,
-)
+from insgnss_cli.commands.export import export_solution
 from insgnss_cli.decode.text import read_gnss_text, read_reference_text
+from insgnss_cli.encode.maps import GX_NS, KML_NS, decimation
+from insgnss_cli.encode.pos import Q_DR, Q_SINGLE
+from insgnss_cli.encode.track import calendar_strings, gps_minus_utc, read_track
 from insgnss_cli.errors import InputError
 from insgnss_cli.nav.earth import geodetic_to_ecef
 from insgnss_cli.schema import make_group

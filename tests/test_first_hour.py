@@ -250,3 +250,10 @@ def test_help_names_every_reader():
     res = cli("--help")
     assert res.exit_code == 0 and all(w in res.output for w in ("u-blox", "RINEX", "NovAtel", "RTCM"))
 
+
+def test_kml_descriptions_use_english_ordinals():
+    from insgnss_cli.encode.maps import ordinal
+
+    assert [ordinal(n) for n in (2, 3, 4, 11, 12, 13, 21, 22, 101, 111)] == [
+        "2nd", "3rd", "4th", "11th", "12th", "13th", "21st", "22nd", "101st", "111th"]
+

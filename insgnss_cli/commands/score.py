@@ -26,7 +26,6 @@ import glob
 import math
 import operator
 import os
-import re
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass
@@ -40,15 +39,12 @@ from insgnss_cli.commands.batch import Job, Outcome, run_jobs, with_values
 from insgnss_cli.config import Config, TrialSources, resolve_paths
 from insgnss_cli.errors import InputError
 from insgnss_cli.evaluate.report import report_value, to_json_safe
+from insgnss_cli.evaluate.thresholds import split_threshold
 from insgnss_cli.runhash import trial_files
 from insgnss_cli.store import atomic_path
 from insgnss_cli.yamlio import load_model
 
 OPERATORS = {"<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
-_THRESHOLD = re.compile(
-    r"\s*(?P<path>[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*)(?:\[(?P<index>\d+)\])?"
-    r"\s*(?P<op><=|>=|<|>)\s*(?P<limit>[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?)\s*"
-)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -155,11 +151,7 @@ def metric_problem(path: str, index: int | None) -> str | None:
 
 def parse_threshold(text: str) -> Threshold:
     """Parse ``metric[index] op number`` (no eval); ValueError with the expected form otherwise."""
-    m = _THRESHOLD.fullmatch(text)
-    if m is None:
-        raise ValueError(f"threshold {text!r} is not 'metric.path[index] <=|<|>=|> number'")
-    index = int(m["index"]) if m["index"] is not None else None
-    return Threshold(" ".join(text.split()), m["path"], index, m["op"], float(m["limit"]))
+    return Threshold(" ".join(text.split()), *split_threshold(text))
 
 
 # ---------------------------------------------------------------------------------------------

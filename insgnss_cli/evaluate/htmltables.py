@@ -16,6 +16,7 @@ from insgnss_cli.evaluate.htmlrun import ERROR_ROWS
 from insgnss_cli.evaluate.plotdata import read_plot_data
 from insgnss_cli.evaluate.reasons import NOT_AVAILABLE
 from insgnss_cli.evaluate.report import COMPARISON_METRICS, COMPONENTS
+from insgnss_cli.evaluate.thresholds import split_threshold
 
 
 def _run_link(run_dir: Path, rel: str | None) -> str | None:
@@ -142,18 +143,16 @@ OPERATOR_SIGNS = {"<=": "≤", ">=": "≥", "<": "<", ">": ">"}
 def threshold_label(text: str) -> str:
     """'rms.position_enu_m[0] <= 1.0' -> 'East position RMS ≤ 1 m' (the text itself when not a
     known metric)."""
-    from insgnss_cli.commands.score import parse_threshold
-
     try:
-        t = parse_threshold(text)
+        path, index, op, limit = split_threshold(text)
     except ValueError:
         return text
-    path, suffix = t.path, ""
+    suffix = ""
     if path.startswith("smoothed."):
         path, suffix = path[len("smoothed."):], " (smoothed)"
     stat, _, quantity = path.partition(".")
-    if t.index is not None and quantity in COMPONENTS and t.index < len(COMPONENTS[quantity]):
-        quantity = f"{quantity}.{COMPONENTS[quantity][t.index]}"
+    if index is not None and quantity in COMPONENTS and index < len(COMPONENTS[quantity]):
+        quantity = f"{quantity}.{COMPONENTS[quantity][index]}"
     rows = {k: label for label, k in ERROR_ROWS}
     if stat in STATISTICS and quantity in rows:
         name, unit = _unit(rows[quantity])
@@ -162,7 +161,7 @@ def threshold_label(text: str) -> str:
         name, unit = _unit(dict(COMPARISON_METRICS)[path])
     else:
         return text
-    return f"{name}{suffix} {OPERATOR_SIGNS[t.op]} {t.limit:g} {unit}".strip()
+    return f"{name}{suffix} {OPERATOR_SIGNS[op]} {limit:g} {unit}".strip()
 
 
 def _unit(label: str) -> tuple[str, str]:

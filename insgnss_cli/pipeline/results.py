@@ -43,14 +43,14 @@ class RunContext:
 
 
 def publish(cfg: Config, config_text: str, run: RunContext, loop: LoopOutput, wall0: float,
-            loop_s: float) -> Results:
+            loop_s: float, config_path: Path | None = None) -> Results:
     """Write, evaluate and report the run into ``output.dir``."""
     trial, layout, t0 = run.trial, run.layout, run.t0
     windows = run.gnss_info["outage_windows_s"]
     reference, ref_warnings = run.reference, run.ref_warnings
     smoother_s = 0.0
     with run_folder(cfg.output.dir) as folder:
-        out = RunOutputs(cfg, config_text, folder, t0, windows, layout, loop.nodes is not None)
+        out = RunOutputs(cfg, config_text, folder, t0, windows, layout, loop.nodes is not None, config_path)
         try:  # each solution written as soon as it exists, evaluated once the filter rows are gone (memory)
             out.write_forward(solution_columns(loop, layout, windows=windows, t0=t0, configured=run.configured))
             smoothed = None

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -27,13 +28,16 @@ from insgnss_cli.store import Trial
 DEG = math.pi / 180.0
 
 
-def run(cfg: Config, config_text: str = "", progress: Callable[[float, float, int], None] | None = None) -> Results:
-    """Run one configuration end to end and write its outputs (a failed run leaves no folder it made)."""
+def run(cfg: Config, config_text: str = "", progress: Callable[[float, float, int], None] | None = None,
+        config_path: Path | None = None) -> Results:
+    """Run one configuration end to end and write its outputs (a failed run leaves no folder it made);
+    ``config_path``: the config file, named in the outputs."""
     with no_leftovers(cfg.output.dir):
-        return _run(cfg, config_text, progress)
+        return _run(cfg, config_text, progress, config_path)
 
 
-def _run(cfg: Config, config_text: str, progress: Callable[[float, float, int], None] | None) -> Results:
+def _run(cfg: Config, config_text: str, progress: Callable[[float, float, int], None] | None,
+         config_path: Path | None) -> Results:
     wall0 = time.perf_counter()
     preload_blas()  # before the first compiled call (numba_cache.py)
     trial = load_trial(cfg)
@@ -74,7 +78,7 @@ def _run(cfg: Config, config_text: str, progress: Callable[[float, float, int], 
         gnss_info["isb_estimated_m"] = isb_report(layout, loop)
     context = RunContext(trial, layout, init, t0, rate, {"lever": lever, "dt_imu": cfg.imu.time_offset_s}, gnss_info,
                          imu_info, reference, ref_warnings, fixes)
-    return publish(cfg, config_text, context, loop, wall0, loop_s)
+    return publish(cfg, config_text, context, loop, wall0, loop_s, config_path)
 
 
 def filter_layout(trial: Trial, cfg: Config, errors: ImuErrorsSI) -> StateLayout:

@@ -55,6 +55,17 @@ from insgnss_cli.gnss.signals import DEFAULT_SIGNAL, carrier_frequency_hz
 from insgnss_cli.nav import earth
 from insgnss_cli.schema import SYSTEMS
 from insgnss_cli.simulate.atmosphere import Atmosphere
+from insgnss_cli.simulate.carrier import (
+    SLIP_COLUMNS,
+    RandomSlips,
+    Slip,
+    ambiguities,
+    arc_ids,
+    draw_random_slips,
+    inject_slip,
+    lock_times,
+    phase_multipath_cycles,
+)
 
 F_L1 = carrier_frequency_hz(SYSTEMS["GPS"], b"C1C")
 
@@ -102,33 +113,6 @@ class Visibility:
     canyons: tuple[tuple[float, float, int], ...] = ()  # (t_start, t_end, max_sats)
     canyon_masks: tuple[tuple[float, float, float], ...] = ()  # (t_start, t_end, elevation mask rad)
     outages: tuple[tuple[float, float], ...] = ()  # (t_start, t_end)
-
-
-@dataclass(frozen=True)
-class Slip:
-    """A cycle slip to inject: at the first tracked epoch with time tag ≥ ``t_tag`` (GPS s) the phase
-    L (= −ADR) of (system code, prn, signal) jumps by ``cycles``; half-integer cycles: half-cycle slip,
-    parity unknown for ``parity_unknown_s``, then the receiver adds the half cycle (L +0.5)."""
-
-    t_tag: float
-    system: int
-    prn: int
-    signal: bytes
-    cycles: float
-    parity_unknown_s: float = 6.0
-
-
-@dataclass(frozen=True)
-class RandomSlips:
-    """Poisson slips per tracked satellite-signal arc (rate per hour), sizes uniform in ±[1, max_cycles]."""
-
-    rate_per_h: float = 0.0
-    max_cycles: int = 20
-    half_cycle_fraction: float = 0.0
-    parity_unknown_s: float = 6.0
-
-
-SLIP_COLUMNS = ("t", "system", "prn", "signal", "cycles", "half_cycle", "t_parity_known")
 
 
 @dataclass
@@ -367,8 +351,8 @@ def observations(
 
     rows = {k: [] for k in ("epoch", "t", "system", "prn", "glo_freq", "signal", "psr", "psr_std", "doppler", "adr",
                             "adr_std", "cn0", "locktime", "status")}  # fmt: skip
-    lock = _lock_times(sat_key, ep, keep, t_true[ep])
-    arc = _arc_ids(sat_key, ep, keep)
+    lock = lock_times(sat_key, ep, keep, t_true[ep])
+    arc = arc_ids(sat_key, ep, keep)
     mp_phase0 = aux_rng.uniform(0.0, 2.0 * np.pi, len(sats)) if errors.phase_multipath_alpha > 0 else None
     applied: list[dict] = []
     wanted = sorted(slips, key=lambda s: s.t_tag)
@@ -382,7 +366,7 @@ def observations(
             freq = _frequencies(sysc, sig, glo_freq[sel])
             lam = C_LIGHT / freq
             iono = iono_l1[sel] * (F_L1 / freq) ** 2
-            n_amb = _ambiguities(sat_key[sel], ep[sel], keep[sel], rng)
+            n_amb = ambiguities(sat_key[sel], ep[sel], keep[sel], rng)
             s_el, m = sin_el[sel], len(ep[sel])
             gd = gd_default[sel] - group_delay_s(_eph_rows(eph, idx[sel]), sysc, sig) if sysc in KEPLER_CONSTANTS \
                 else 0.0  # fmt: skip
@@ -392,15 +376,16 @@ def observations(
             adr = -(base - iono + tropo[sel]) / lam - n_amb + errors.adr_sigma_cycles / s_el * rng.standard_normal(m)
             if mp_phase0 is not None:  # L + m_Φ, ADR − m_Φ
                 sat_index = np.searchsorted(sats[:, 0] * 1000 + sats[:, 1], sat_key[sel])
-                adr = adr - _phase_multipath_cycles(s_el, lam, mp_phase0[sat_index], errors)
+                adr = adr - phase_multipath_cycles(s_el, lam, mp_phase0[sat_index], errors.phase_multipath_alpha,
+                                                   errors.reflector_height_m)
             lock_s = np.array(lock[sel], dtype=float)
             parity = np.ones(m, dtype=bool)
             half_added = np.zeros(m, dtype=bool)
             todo = [(i, s) for i, s in enumerate(wanted) if s.system == sysc and s.signal == sig]
-            todo += [(-1, s) for s in _random_slips(random_slips, sysc, sig, prn[sel], arc[sel], keep[sel],
+            todo += [(-1, s) for s in draw_random_slips(random_slips, sysc, sig, prn[sel], arc[sel], keep[sel],
                                                    t_tag[ep[sel]], aux_rng)]
             for i, slip in sorted(todo, key=lambda x: x[1].t_tag):
-                done = _inject(slip, prn[sel], arc[sel], keep[sel], t_tag[ep[sel]], t_true[ep[sel]], adr, lock_s,
+                done = inject_slip(slip, prn[sel], arc[sel], keep[sel], t_tag[ep[sel]], t_true[ep[sel]], adr, lock_s,
                                parity, half_added)
                 if done is not None:
                     applied.append(done)
@@ -437,61 +422,6 @@ def observations(
     return SimulatedGnss(cols, epochs, bias, drift, t_true, extras, slip_cols, missed)
 
 
-def _phase_multipath_cycles(sin_el: np.ndarray, lam: float | np.ndarray, phase0: np.ndarray,
-                            errors: ErrorModel) -> np.ndarray:
-    """Carrier-phase multipath (cycles) of one specular reflector below the antenna: reflected/direct
-    amplitude α = min(α_zenith / sin el, 0.9), relative phase θ = 2π·2h·sin(el)/λ + θ0, error
-    atan2(α sin θ, 1 + α cos θ)/2π, bounded by arcsin(α)/2π < λ/4 (Georgiadou & Kleusberg 1988)."""
-    alpha = np.minimum(errors.phase_multipath_alpha / sin_el, 0.9)
-    theta = 2.0 * np.pi * 2.0 * errors.reflector_height_m * sin_el / lam + phase0
-    return np.arctan2(alpha * np.sin(theta), 1.0 + alpha * np.cos(theta)) / (2.0 * np.pi)
-
-
-def _random_slips(cfg: RandomSlips, system: int, signal: bytes, prn: np.ndarray, arc: np.ndarray,
-                  keep: np.ndarray, t_tag: np.ndarray, rng: np.random.Generator) -> list[Slip]:
-    """Poisson slips (rate per hour) on every tracked arc of one signal, after the arc's first epoch."""
-    out: list[Slip] = []
-    if cfg.rate_per_h <= 0:
-        return out
-    for a in np.unique(arc[keep]):
-        rows = np.flatnonzero(keep & (arc == a))
-        t_a, t_b = float(t_tag[rows[0]]), float(t_tag[rows[-1]])
-        for _ in range(rng.poisson(cfg.rate_per_h * (t_b - t_a) / 3600.0)):
-            size = float(rng.integers(1, cfg.max_cycles + 1) * rng.choice((-1, 1)))
-            if rng.random() < cfg.half_cycle_fraction:
-                size -= 0.5 * np.sign(size)
-            out.append(Slip(float(rng.uniform(t_a + 1e-3, t_b)), system, int(prn[rows[0]]), signal, size,
-                            cfg.parity_unknown_s))
-    return out
-
-
-def _inject(slip: Slip, prn: np.ndarray, arc: np.ndarray, keep: np.ndarray, t_tag: np.ndarray, t_true: np.ndarray,
-            adr: np.ndarray, lock: np.ndarray, parity: np.ndarray, half_added: np.ndarray) -> dict | None:
-    """Apply one slip to a signal's rows in place (ADR, lock time, parity and half-cycle flags); its
-    record (SLIP_COLUMNS), or None when the satellite is not tracked then. A slip needs an epoch of
-    the arc before it: at an arc's first epoch (a new lock, lock time 0) it moves to the next one."""
-    rows = np.flatnonzero(keep & (prn == slip.prn) & (t_tag >= slip.t_tag - 1e-6) & (lock > 0))
-    if not len(rows):
-        return None
-    r0 = rows[0]
-    after = rows[arc[rows] == arc[r0]]
-    adr[after] -= slip.cycles
-    lock[after] = t_true[after] - t_true[r0]
-    half_added[after] = False  # a new lock: the receiver's half-cycle decision starts over
-    half = (2 * slip.cycles) % 2 == 1
-    t_fix = np.nan
-    if half:
-        unknown = after[t_tag[after] < t_tag[r0] + slip.parity_unknown_s - 1e-6]
-        fixed = after[t_tag[after] >= t_tag[r0] + slip.parity_unknown_s - 1e-6]
-        parity[unknown] = False
-        adr[fixed] -= 0.5  # the receiver adds the half cycle once the parity is known: L + 0.5
-        half_added[fixed] = True
-        if len(fixed):
-            t_fix = float(t_tag[fixed[0]])
-    return {"t": float(t_tag[r0]), "system": slip.system, "prn": slip.prn, "signal": slip.signal,
-            "cycles": float(slip.cycles), "half_cycle": bool(half), "t_parity_known": t_fix}
-
-
 def _eph_rows(eph: Mapping[str, np.ndarray] | None, idx: np.ndarray) -> dict[str, np.ndarray]:
     """The group-delay columns of ephemeris rows ``idx`` (``group_delay.group_delay_s`` input)."""
     out = {"tgd": np.asarray(eph["tgd"], dtype=float)[idx]}
@@ -520,49 +450,4 @@ def _status(system: np.ndarray, prn: np.ndarray, signal: bytes) -> np.ndarray:
         status[geo] = d2
     return status
 
-
-def _lock_times(sat_key: np.ndarray, ep: np.ndarray, keep: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Seconds since each satellite was (re)acquired; restarts after any epoch it was not tracked."""
-    lock = np.zeros(len(ep))
-    for key in np.unique(sat_key):
-        rows = np.flatnonzero(sat_key == key)
-        start = None
-        for j, r in enumerate(rows):
-            if not keep[r]:
-                start = None
-                continue
-            if start is None or ep[r] != ep[rows[j - 1]] + 1 or not keep[rows[j - 1]]:
-                start = t[r]
-            lock[r] = t[r] - start
-    return lock
-
-
-def _arc_ids(sat_key: np.ndarray, ep: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """A number per continuous tracking arc of a satellite (−1 where not tracked), as in :func:`_lock_times`."""
-    arc = np.full(len(ep), -1, dtype=np.int64)
-    count = 0
-    for key in np.unique(sat_key):
-        rows = np.flatnonzero(sat_key == key)
-        prev_ep, prev_kept = None, False
-        for r in rows:
-            if keep[r]:
-                if not prev_kept or ep[r] != prev_ep + 1:
-                    count += 1
-                arc[r] = count
-            prev_ep, prev_kept = ep[r], bool(keep[r])
-    return arc
-
-
-def _ambiguities(sat_key: np.ndarray, ep: np.ndarray, keep: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Integer ambiguity per continuous tracking arc (a new one after every loss of lock)."""
-    n = np.zeros(len(ep))
-    for key in np.unique(sat_key):
-        rows = np.flatnonzero(sat_key == key)
-        value, tracked = 0.0, False
-        for r in rows:
-            if keep[r] and not tracked:
-                value = float(rng.integers(-(2**20), 2**20))
-            tracked = bool(keep[r])
-            n[r] = value
-    return n
 
