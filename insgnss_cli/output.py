@@ -160,7 +160,8 @@ class RunOutputs:
         innovations = loop.innovations if len(loop.innovations.get("t", [])) else None
         report = build_report(self.filter_info, errors, drifts, {}, t0=self.t0, skip_s=cfg.output.skip_s,
                               innovations=innovations)
-        report["health"] = to_json_safe(assess(report.get("innovations"), solution, loop.gating))
+        report["health"] = to_json_safe(assess(report.get("innovations"), solution, loop.gating,
+                                                cfg.imu.mounting_rpy_deg))
         report["visibility_windows"] = visibility_windows_report(cfg.gnss.visibility, errors, self.t0)
         report["reference_available"] = errors is not None
         if self.smoothed is not None:

@@ -22,6 +22,13 @@ road grade and a mounting tilt leak gravity into ``f_y`` slowly) and its cost no
 variance of its GNSS series.
 (The high-pass is long: a short one removes most of a turn's yaw rate and leaves the noise.)
 
+Moving epochs (:func:`motion`): a car's course is defined above ``MIN_SPEED_M_S``; a platform
+that never reaches it (the 95th percentile of the GNSS speed below it: a walk, a hand-held or
+body-worn unit) uses the speed at which the course over ground has a σ of ``COURSE_SIGMA_DEG``:
+σ_course ≈ σ_v / v for a velocity σ σ_v across the track, so v_min = σ_v / sin(``COURSE_SIGMA_DEG``)
+with the median horizontal GNSS velocity σ (from the positions, √2 σ_r / Δt, without
+velocities), at least ``WALK_MIN_SPEED_M_S``.
+
 Lag scans: cost(d) on a grid of ``LAG_STEP_S`` over ±``LAG_RANGE_S``, minimum refined by a
 parabola through the three grid points around it (sub-sample resolution); σ from a bootstrap over
 contiguous blocks of the selected epochs (block cost curves resampled with replacement), and the
@@ -41,7 +48,9 @@ from insgnss_cli.nav.earth import C_e_l, ecef_to_geodetic
 LAG_RANGE_S = 1.0
 LAG_STEP_S = 0.01
 HIGHPASS_S = 30.0
-MIN_SPEED_M_S = 3.0  # heading rate and lateral acceleration need a defined course
+MIN_SPEED_M_S = 3.0  # heading rate and lateral acceleration need a defined course (a car's)
+COURSE_SIGMA_DEG = 10.0  # below a car's speeds: moving where the course σ is at most this
+WALK_MIN_SPEED_M_S = 0.5
 POSITION_ACCEL_NOISE_MAX = 1.0  # m/s²: positions differenced twice are usable below this
 BOOT_BLOCKS = 20
 BOOT_SAMPLES = 400
@@ -82,6 +91,40 @@ def gnss_track(meas: list[LcMeasurement]) -> GnssTrack:
     return GnssTrack(t, r, sig_r, tv, v, sig_v, C, r0, float(lat), float(lon), dt)
 
 
+@dataclass
+class Motion:
+    """How the trial moves: ``platform`` "vehicle" (reaches ``MIN_SPEED_M_S``), "pedestrian" (a
+    walk, or any platform below car speeds) or "static" (fewer than ``MIN_EPOCHS`` GNSS epochs
+    above the speed threshold)."""
+
+    platform: str
+    min_speed_m_s: float  # moving epochs are faster than this
+    speed_p95_m_s: float
+
+    @property
+    def travel(self) -> str:
+        """The word for going straight ahead (user-facing notes)."""
+        return "driving" if self.platform == "vehicle" else "walking"
+
+
+def motion(track: GnssTrack) -> Motion:
+    """The platform and the moving-speed threshold of a trial (module docstring)."""
+    if len(track.tv) > 1:
+        speed, sig_v = np.hypot(track.v[:, 0], track.v[:, 1]), np.hypot(track.sig_v[:, 0], track.sig_v[:, 1])
+    elif len(track.t) > 2:
+        _, vm = midpoint_velocity(track)
+        speed = np.hypot(vm[:, 0], vm[:, 1])
+        sig_v = math.sqrt(2.0) * np.hypot(track.sig_r[:, 0], track.sig_r[:, 1]) / track.dt
+    else:
+        return Motion("static", MIN_SPEED_M_S, 0.0)
+    p95 = float(np.percentile(speed, 95)) if len(speed) else 0.0
+    if p95 >= MIN_SPEED_M_S:
+        return Motion("vehicle", MIN_SPEED_M_S, p95)
+    sig = float(np.median(sig_v)) if len(sig_v) else math.inf
+    v_min = min(max(sig / math.sin(math.radians(COURSE_SIGMA_DEG)), WALK_MIN_SPEED_M_S), MIN_SPEED_M_S)
+    return Motion("pedestrian" if np.sum(speed > v_min) >= MIN_EPOCHS else "static", v_min, p95)
+
+
 def _regular_pairs(t: np.ndarray, dt: float) -> np.ndarray:
     """Indices k with t[k+1] − t[k] within 10 % of the nominal interval."""
     d = np.diff(t)
@@ -107,6 +150,7 @@ class Kinematics:
     order: int
     source: str
     accel_noise: float  # estimated noise of |a| per axis [m/s²]
+    min_speed: float = MIN_SPEED_M_S  # moving epochs: faster than this (motion())
 
     @property
     def speed(self) -> np.ndarray:
@@ -144,9 +188,11 @@ def _noise_of_differences(x: np.ndarray, t: np.ndarray, dt: float, order: int) -
     return float(np.sqrt(np.mean(mad**2)) / factor)
 
 
-def gnss_kinematics(track: GnssTrack, latency_s: float, prefer: str | None = None) -> Kinematics:
+def gnss_kinematics(track: GnssTrack, latency_s: float, prefer: str | None = None,
+                    min_speed_m_s: float = MIN_SPEED_M_S) -> Kinematics:
     """Accelerations and heading rate from positions (triangle kernel) or latency-corrected
-    velocities (boxcar), whichever is less noisy (positions up to ``POSITION_ACCEL_NOISE_MAX``)."""
+    velocities (boxcar), whichever is less noisy (positions up to ``POSITION_ACCEL_NOISE_MAX``);
+    epochs faster than ``min_speed_m_s`` count as moving."""
     dt = track.dt
     sig_p = _noise_of_differences(track.r, track.t, dt, 3)
     noise_pos = sig_p * math.sqrt(6.0) / dt**2
@@ -159,9 +205,10 @@ def gnss_kinematics(track: GnssTrack, latency_s: float, prefer: str | None = Non
     if use_pos:
         tm, vm = midpoint_velocity(track)
         tc, a, vc, rate = _second_diff(tm, vm, dt)
-        return Kinematics(tc, a, vc, rate, dt, 2, "positions (differenced twice)", noise_pos)
+        return Kinematics(tc, a, vc, rate, dt, 2, "positions (differenced twice)", noise_pos, min_speed_m_s)
     tc, a, vc, rate = _second_diff(track.tv - latency_s, track.v, dt)
-    return Kinematics(tc, a, vc, rate, dt, 1, f"velocities at tag - {latency_s:.3f} s (differenced once)", noise_vel)
+    return Kinematics(tc, a, vc, rate, dt, 1, f"velocities at tag - {latency_s:.3f} s (differenced once)", noise_vel,
+                      min_speed_m_s)
 
 
 # ------------------------------------------------------------------ IMU side
@@ -243,7 +290,7 @@ def _imu_signals_at(imu: ImuIntegrals, kin: Kinematics, t: np.ndarray, d: float,
 
 
 def moving_mask(kin: Kinematics) -> np.ndarray:
-    return kin.speed > MIN_SPEED_M_S
+    return kin.speed > kin.min_speed
 
 
 @dataclass

@@ -11,6 +11,17 @@ one whose body-frame f_x, f_y best match the GNSS lateral and along-track accele
 ``GROSS_MAX_COST`` and the runner-up's is at least ``GROSS_MARGIN`` times larger; without motion
 only the up axis is known.
 
+Yaw from the acceleration directions (:func:`acceleration_yaw`; a walk, where the GNSS
+accelerations are too noisy for the cost test: Doppler σ 0.1 m/s at 4 Hz is ~0.6 m/s² and a walk
+turns at ~1 m/s²). In the body frame of the best candidate, the vehicle's forward axis at yaw δ
+(clockwise from body y, as the misalignment below) makes a_along = f_x sin δ + f_y cos δ and
+a_lateral = f_x cos δ − f_y sin δ; the least-squares δ (a 2-D orthogonal Procrustes / Wahba
+problem, closed form) is δ = atan2(Σ a_along f_x − a_lateral f_y, Σ a_lateral f_x + a_along f_y).
+A time offset lowers the correlation but does not turn the direction. σ: bootstrap over
+``BLOCK_S`` blocks. Significance: the gross rotation (the multiple of 90° nearest to the
+candidate turned by δ) is taken when at least ``MIN_BLOCKS`` blocks, σ ≤ ``FINE_MAX_SIGMA_DEG``,
+and the residual to that multiple plus 3σ stays inside ±45° (no other multiple within 3σ).
+
 Misalignment. With the gross rotation (or the previous estimate) the filter runs without the NHC
 (which would force the answer); while driving straight (speed > ``STRAIGHT_MIN_SPEED``,
 |yaw rate| < ``STRAIGHT_MAX_RATE_DEG_S``, after ``CONVERGE_S`` of filtering) the body-frame
@@ -29,7 +40,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from insgnss_cli.calibrate.kinematics import ImuIntegrals, Kinematics, signal_cost
+from insgnss_cli.calibrate.kinematics import (
+    MIN_EPOCHS,
+    ImuIntegrals,
+    Kinematics,
+    gnss_signals,
+    highpass,
+    imu_signals,
+    moving_mask,
+    signal_cost,
+)
 from insgnss_cli.nav.frames import C_b_l_to_euler, euler_to_C_b_l
 
 DEG = math.pi / 180.0
@@ -40,6 +60,8 @@ STRAIGHT_MAX_RATE_DEG_S = 3.0
 CONVERGE_S = 30.0
 BLOCK_S = 10.0
 MIN_STRAIGHT_S = 20.0
+MIN_BLOCKS = 3
+FINE_MAX_SIGMA_DEG = 10.0
 
 
 def rotations_90() -> list[np.ndarray]:
@@ -74,6 +96,44 @@ def nearest_90(C: np.ndarray) -> np.ndarray:
 
 
 @dataclass
+class FineYaw:
+    yaw_deg: float  # forward axis clockwise from the candidate's body y
+    sigma_deg: float
+    correlation: float  # |Σ a·R f| / √(Σ|a|² Σ|f|²), 1 = perfect match
+    n: int
+    blocks: int
+
+
+def acceleration_yaw(imu: ImuIntegrals, kin: Kinematics, C_imu_b: np.ndarray, shift: float = 0.0) -> FineYaw | None:
+    """Yaw of the forward axis in the body frame ``C_imu_b`` from the directions of the horizontal
+    accelerations (module docstring), moving epochs; None with fewer than ``MIN_EPOCHS`` of them."""
+    valid = imu.covers(kin.t, kin.width, shift)
+    t, g = kin.t[valid], gnss_signals(kin)[valid]
+    mask = moving_mask(kin)[valid]
+    if mask.sum() < MIN_EPOCHS:
+        return None
+    g_hp = highpass(t, g)[mask]
+    f = highpass(t, imu_signals(imu.mean(t, kin.width, kin.order, shift), C_imu_b))[mask]
+    lat, along, fx, fy = g_hp[:, 0], g_hp[:, 1], f[:, 0], f[:, 1]
+    s_sin, s_cos = along * fx - lat * fy, lat * fx + along * fy
+
+    def yaw(ix: np.ndarray) -> float:
+        return math.atan2(float(s_sin[ix].sum()), float(s_cos[ix].sum()))
+
+    ts = t[mask]
+    block = np.floor((ts - ts[0]) / BLOCK_S).astype(int)
+    by = [np.flatnonzero(block == b) for b in np.unique(block)]
+    d = yaw(np.arange(len(ts)))
+    rng = np.random.default_rng(5)
+    boots = [yaw(np.concatenate([by[i] for i in rng.integers(0, len(by), len(by))])) for _ in range(300)]
+    spread = np.angle(np.exp(1j * (np.asarray(boots) - d)))  # wrapped about the estimate
+    sigma = math.degrees(float(np.std(spread, ddof=1))) if len(by) > 1 else math.inf
+    corr = math.hypot(float(s_sin.sum()), float(s_cos.sum())) / math.sqrt(
+        float(np.sum(f[:, :2] ** 2)) * float(np.sum(g_hp[:, :2] ** 2)))
+    return FineYaw(math.degrees(d), sigma, corr, int(mask.sum()), len(by))
+
+
+@dataclass
 class Gross:
     C: np.ndarray
     up_observable: bool
@@ -83,6 +143,9 @@ class Gross:
     up_angle_deg: float
     n_moving: int
     candidates: list[dict]
+    fine: FineYaw | None = None  # the acceleration-direction yaw in the frame of the cost's best candidate
+    C_fine: np.ndarray | None = None  # that candidate turned by it (when significant)
+    by_directions: bool = False  # the gross rotation was decided by the directions, not the cost test
 
 
 def gross_mounting(imu: ImuIntegrals, dvel: np.ndarray, kin: Kinematics | None, configured: np.ndarray,
@@ -107,8 +170,16 @@ def gross_mounting(imu: ImuIntegrals, dvel: np.ndarray, kin: Kinematics | None, 
     if len(finite) >= 2:
         best, second = finite[0], finite[1]
         yaw_ok = best["cost"] < GROSS_MAX_COST and second["cost"] > GROSS_MARGIN * best["cost"]
-        return Gross(best["C"], up_angle < 45.0, bool(yaw_ok), best["cost"], second["cost"], up_angle,
-                     best["n"], listing)
+        fine = acceleration_yaw(imu, kin, best["C"], shift)
+        C, C_fine, by_dir = best["C"], None, False
+        if fine is not None and fine.blocks >= MIN_BLOCKS and fine.sigma_deg <= FINE_MAX_SIGMA_DEG:
+            C_fine = apply_misalignment(best["C"], 0.0, fine.yaw_deg)
+            C_near = nearest_90(C_fine)
+            residual = abs(rpy_deg(C_fine @ C_near.T)[2])
+            if not yaw_ok and residual + 3.0 * fine.sigma_deg < 45.0:
+                C, yaw_ok, by_dir = C_near, True, True
+        return Gross(C, up_angle < 45.0, bool(yaw_ok), best["cost"], second["cost"], up_angle,
+                     best["n"], listing, fine, C_fine, by_dir)
     # no motion: the up axis from gravity; the rotation about it from the configuration
     same_up = [c for c in cand if np.allclose(c["C"][2], cfg_gross[2])]
     pick = same_up[0]["C"] if same_up else (cand[0]["C"] if cand else cfg_gross)
@@ -133,8 +204,9 @@ class Misalignment:
     lateral_rms_m_s: float
 
 
-def misalignment(sol: dict, t_start: float) -> Misalignment:
-    """Median direction of the body-frame velocity of a filter solution while driving straight."""
+def misalignment(sol: dict, t_start: float, min_speed_m_s: float = STRAIGHT_MIN_SPEED) -> Misalignment:
+    """Median direction of the body-frame velocity of a filter solution while going straight
+    faster than ``min_speed_m_s``."""
     t = np.asarray(sol["t"])
     C = euler_to_C_b_l(sol["roll"], sol["pitch"], sol["heading"])
     v_b = np.einsum("nji,nj->ni", C, np.asarray(sol["v_enu"]))  # C_l_b v_l
@@ -145,7 +217,7 @@ def misalignment(sol: dict, t_start: float) -> Misalignment:
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
     n = max(1, int(round(1.0 / dt)))
     rate = np.convolve(rate, np.ones(n) / n, mode="same")
-    sel = (t > t_start + CONVERGE_S) & (speed > STRAIGHT_MIN_SPEED) & (np.abs(rate) < STRAIGHT_MAX_RATE_DEG_S * DEG)
+    sel = (t > t_start + CONVERGE_S) & (speed > min_speed_m_s) & (np.abs(rate) < STRAIGHT_MAX_RATE_DEG_S * DEG)
     straight_s = float(sel.sum() * dt)
     if straight_s < MIN_STRAIGHT_S:
         return Misalignment(0.0, 0.0, math.inf, math.inf, straight_s, False, math.nan)
@@ -169,10 +241,18 @@ def misalignment(sol: dict, t_start: float) -> Misalignment:
                         float(np.sqrt(np.mean(lateral**2))))
 
 
-def apply_misalignment(C_imu_b: np.ndarray, mis: Misalignment) -> np.ndarray:
-    """C_imu_v = C_v_b'ᵀ C_imu_b' with C_v_b' = euler_to_C_b_l(0, pitch, yaw)."""
-    C_v_b = euler_to_C_b_l(0.0, mis.pitch_deg * DEG, mis.yaw_deg * DEG)
+def apply_misalignment(C_imu_b: np.ndarray, pitch_deg: float, yaw_deg: float) -> np.ndarray:
+    """C_imu_v = C_v_b'ᵀ C_imu_b' with C_v_b' = euler_to_C_b_l(0, pitch, yaw): the vehicle's forward
+    axis at ``yaw_deg`` clockwise from body y (as course − heading) and ``pitch_deg`` up."""
+    C_v_b = euler_to_C_b_l(0.0, pitch_deg * DEG, yaw_deg * DEG)
     return C_v_b.T @ C_imu_b
+
+
+def turned_mounting(mounting_rpy_deg: tuple[float, float, float] | list[float], yaw_deg: float) -> list[float]:
+    """``imu.mounting_rpy_deg`` whose forward axis is the configured one's turned by ``yaw_deg``
+    clockwise about body z (the value to write when course − heading is ``yaw_deg``); for a pure
+    yaw mounting ψ the result is ψ − ``yaw_deg``."""
+    return rpy_deg(apply_misalignment(C_of_rpy(mounting_rpy_deg), 0.0, yaw_deg))
 
 
 def same_forward_axis(C_imu_v: np.ndarray, middle_deg: float) -> list[float]:

@@ -75,7 +75,7 @@ def static_noise(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray,
         arw = [f.white * allan.RAD_RT_S_TO_DEG_RT_H if f.white else math.nan for f in res.gyro]
         vrw = [f.white * allan.M_S_RT_S_TO_M_S_RT_H if f.white else math.nan for f in res.accel]
         if all(math.isfinite(x) for x in arw + vrw):
-            return Noise(arw, vrw, (a, b), "Allan deviation -1/2 fit (calibrate/allan.py) on the static span", "")
+            return Noise(arw, vrw, (a, b), "Allan deviation -1/2 fit on the static span", "")
     dt = np.diff(t)[np.flatnonzero(sel) - 1]
     rates_w = th / dt[:, None]
     root_dt = math.sqrt(float(np.median(dt)))
@@ -90,4 +90,5 @@ def static_noise(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray,
                  "gyro: sample scatter on the static span, sigma of the per-sample rates (trend removed) x sqrt(dt); "
                  f"accel: Allan deviation at tau = {m * tau0:.2f} s x sqrt(tau)",
                  f"span of {length:.1f} s (an Allan fit needs {allan.MIN_SPAN_S:g} s): white level only; "
-                 "with the engine running this is vibration, not the sensor's data-sheet noise")
+                 "on a moving platform at rest this includes vibration of the vehicle or the hand, not the "
+                 "sensor's noise alone")

@@ -27,6 +27,8 @@ import yaml
 from insgnss_cli.calibrate import kinematics as kin_mod
 from insgnss_cli.calibrate.lever import SIGMA_BOUND_M, lever_arm
 from insgnss_cli.calibrate.mounting import (
+    CONVERGE_S,
+    MIN_STRAIGHT_S,
     C_of_rpy,
     apply_misalignment,
     gross_mounting,
@@ -97,6 +99,8 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     no_outages.gnss.outages = []
     meas, _ = gnss_measurements(trial, no_outages, t0, span)
     track = kin_mod.gnss_track(meas)
+    mot = kin_mod.motion(track)
+    still = f"nothing moves (no GNSS epoch above {mot.min_speed_m_s:.2g} m/s)"
     est: dict[str, dict] = {}
 
     # ---- GNSS velocity latency
@@ -110,7 +114,7 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     else:
         latency = min(max(vl.value, 0.0), 1.0)
         lat_ok = vl.observable
-        note = vl.note or ("velocity refers to tag - latency (estimation/measurements/lc.py)" +
+        note = vl.note or ("the GNSS velocity refers to its time tag minus the latency" +
                            ("; negative lag clipped to 0" if vl.value < 0 else ""))
         est["gnss.velocity_latency_s"] = _entry(
             latency, vl.sigma, "s", "lag L minimising |v_reported(tag) - v_from_positions(tag - L)|^2 over moving "
@@ -119,7 +123,7 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
             sigma_curvature=_r(vl.sigma_curvature, 3))
         if not lat_ok:
             latency = cfg_lat
-    kin = kin_mod.gnss_kinematics(track, latency)
+    kin = kin_mod.gnss_kinematics(track, latency, min_speed_m_s=mot.min_speed_m_s)
     moving = int(kin_mod.moving_mask(kin).sum())
     ii = kin_mod.ImuIntegrals(t_raw, dth_raw, dv_raw)
 
@@ -130,11 +134,8 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
                            shift=cfg.imu.time_offset_s)
     cfg_gross = nearest_90(C_cfg)
     gross_rpy = rpy_deg(gross.C)
-    if gross.yaw_observable and not np.allclose(gross.C, cfg_gross):
-        warnings.append(f"imu.mounting_rpy_deg {list(cfg.imu.mounting_rpy_deg)} is not the data's gross mounting: "
-                        f"the IMU axes map to the body axes as {[round(a, 1) for a in gross_rpy]} deg "
-                        "(IMU specific force and rates vs the GNSS accelerations and turn rate)")
-    elif gross.up_observable and not np.allclose(gross.C[2], cfg_gross[2]):
+    gross_differs = gross.yaw_observable and not np.allclose(gross.C, cfg_gross)  # warned below, with the value
+    if not gross_differs and gross.up_observable and not np.allclose(gross.C[2], cfg_gross[2]):
         warnings.append(f"imu.mounting_rpy_deg {list(cfg.imu.mounting_rpy_deg)} does not put gravity on the body "
                         f"z axis: the data's up axis is row {np.round(gross.C[2]).tolist()} of the IMU axes")
 
@@ -146,8 +147,7 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     if to is None:
         offset, off_ok = cfg_off, False
         est["imu.time_offset_s"] = _entry(None, None, "s", "IMU vs GNSS kinematics lag scan", False, cfg_off,
-                                          "not observable: the vehicle does not move (no GNSS epoch above "
-                                          f"{kin_mod.MIN_SPEED_M_S:g} m/s)")
+                                          f"not observable: {still}")
     else:
         off_ok = to.observable
         offset = to.value if off_ok else cfg_off
@@ -178,14 +178,14 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     # ---- filter runs: residual misalignment, lever arm
     lever = lever_cfg.copy()
     runs: list[dict] = []
-    C_cur = gross.C
+    C_cur = gross.C_fine if gross.by_directions else gross.C
     mis_total = None
     lev = None
     mis_note = ""
     run_error = None
     offset_joint = None
     if moving < kin_mod.MIN_EPOCHS:
-        run_error = "the vehicle does not move (no GNSS epoch above 3 m/s): nothing to compare"
+        run_error = f"{still}: nothing to compare"
     tmp_root = Path(tempfile.mkdtemp(prefix=".calibrate-", dir=out_dir.parent if out_dir.parent.is_dir() else None))
     try:
         for i in range(MAX_RUNS if run_error is None else 0):
@@ -198,7 +198,7 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
                 break
             sol = res.solution
             t_start = float(np.asarray(sol["t"])[0])
-            mis = misalignment(sol, t_start)
+            mis = misalignment(sol, t_start, mot.min_speed_m_s)
             t_b, dth_b, dv_b, _ = imu_in_body(trial, rc)
             lev = lever_arm(sol, t_b, dv_b, track, t_start, dth_b, latency)
             runs.append({"run": i + 1, "mounting_rpy_deg": _r(rpy_deg(C_cur), 6), "lever_arm_m": _r(lever, 4),
@@ -208,10 +208,13 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
                          "outage_free_position_rms_m": _r(res.report.get("rms", {}).get("position_enu_m")),
                          "health": res.report.get("health", {}).get("verdict")})
             if not mis.observable:
-                mis_note = (f"not observable: {mis.straight_s:.0f} s of straight driving above 3 m/s "
-                            "(the body-frame velocity direction needs straight driving)")
+                mis_note = (f"{mis.straight_s:.0f} s of straight {mot.travel} above {mot.min_speed_m_s:.2g} m/s "
+                            f"after the first {CONVERGE_S:g} s; the body-frame velocity direction needs "
+                            f"{MIN_STRAIGHT_S:g} s")
+                if not gross.by_directions:
+                    mis_note = "not observable: " + mis_note
                 break
-            C_cur = apply_misalignment(C_cur, mis)
+            C_cur = apply_misalignment(C_cur, mis.pitch_deg, mis.yaw_deg)
             mis_total = mis
             new_lever = np.where(lev.observable, lev.value, lever)
             new_offset = offset
@@ -232,9 +235,9 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     if to is not None:
         value, sigma, how = to.value, to.sigma, "lag scan"
         if offset_joint is not None:
-            value, sigma, how = offset_joint[0], offset_joint[1], "joint with the lever arm (lever.py)"
+            value, sigma, how = offset_joint[0], offset_joint[1], "regression joint with the lever arm"
         est["imu.time_offset_s"] = _entry(
-            value, sigma, "s", "IMU time = tag + offset (pipeline/inputs.py); the offset minimising the "
+            value, sigma, "s", "IMU time = tag + offset; the offset minimising the "
             "residual of the body-frame f_x, f_y, omega_z (gross mounting) against the GNSS lateral and "
             "along-track acceleration and -heading rate (antenna lever-arm terms of the configured lever arm "
             f"included) from {kin.source}, same averaging kernel on both sides, {kin_mod.HIGHPASS_S:g} s "
@@ -248,7 +251,8 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
 
 
     # ---- mounting entry
-    mount_ok = bool(gross.yaw_observable and mis_total is not None)
+    fine_only = gross.by_directions and mis_total is None  # the acceleration directions' yaw alone
+    mount_ok = bool(gross.yaw_observable and (mis_total is not None or fine_only))
     final_rpy = same_forward_axis(C_cur, gross_rpy[1]) if mount_ok else rpy_deg(C_cur)
     mis_v = C_cur @ gross.C.T  # vehicle frame in the gross body frame (the misalignment as a whole)
     from insgnss_cli.nav.frames import C_b_l_to_euler
@@ -258,26 +262,40 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     sig_rpy = [math.nan, math.nan, math.nan]
     if mis_total is not None:
         sig_rpy = [mis_total.sigma_pitch_deg, math.nan, mis_total.sigma_yaw_deg]
+    elif fine_only:
+        sig_rpy = [math.nan, math.nan, gross.fine.sigma_deg]
+        why = mis_note or run_error or "no filter run"
+        mis_note = (f"yaw from the directions of the horizontal accelerations ({gross.fine.yaw_deg:+.1f} deg from "
+                    f"the gross rotation, sigma {gross.fine.sigma_deg:.1f} deg); pitch not estimated: the "
+                    f"filter-run misalignment was not observable ({why})")
     if run_error and not mount_ok:
         mis_note = f"not observable: {run_error}"
     gross_note = ("gross rotation observable" if gross.yaw_observable else
                   "gross rotation about the vertical not observable (no motion or no clear best candidate); "
                   "the up axis from gravity" + (" is observable" if gross.up_observable else " is not clear either"))
+    fine = gross.fine
     est["imu.mounting_rpy_deg"] = _entry(
         final_rpy if mount_ok else None, sig_rpy if mount_ok else None, "deg",
         "gross: the signed axis permutation (24 proper ones) whose body-frame specific force matches the GNSS "
-        "lateral/along-track accelerations and puts gravity on +z; misalignment: median direction of the "
-        "body-frame velocity of a filter run without NHC while driving straight (speed > 3 m/s, |yaw rate| < 3 "
-        "deg/s), iterated; sigma: bootstrap over 10 s blocks (pitch -> sigma[0], yaw -> sigma[2]; roll about "
-        "the forward axis is not observable and is kept)", mount_ok, list(cfg.imu.mounting_rpy_deg),
+        "lateral/along-track accelerations and puts gravity on +z (when that match is too noisy, as on a walk: "
+        "the multiple of 90 deg nearest to the least-squares rotation between the horizontal IMU and GNSS "
+        "accelerations); misalignment: median direction of the body-frame velocity of a filter run without NHC "
+        f"while going straight (speed > {mot.min_speed_m_s:.2g} m/s, |yaw rate| < 3 deg/s), iterated, or, "
+        "without enough of that, the yaw of that least-squares rotation; sigma: bootstrap over 10 s blocks "
+        "(pitch -> sigma[0], yaw -> sigma[2]; roll about the forward axis is not observable and is kept)",
+        mount_ok, list(cfg.imu.mounting_rpy_deg),
         mis_note or gross_note,
         gross={"mounting_rpy_deg": _r(gross_rpy, 6), "up_observable": gross.up_observable,
                "yaw_observable": gross.yaw_observable, "cost": _r(gross.cost),
                "runner_up_cost": _r(gross.runner_up_cost),
                "up_axis_angle_deg": _r(gross.up_angle_deg), "moving_epochs": gross.n_moving,
                "candidates": gross.candidates, "config_gross_rpy_deg": _r(rpy_deg(cfg_gross), 6),
-               "config_agrees": bool(np.allclose(gross.C, cfg_gross))},
-        misalignment_deg={"pitch": _r(mp) if mount_ok else None, "yaw": _r(my) if mount_ok else None,
+               "config_agrees": bool(np.allclose(gross.C, cfg_gross)), "decided_by_directions": gross.by_directions,
+               "acceleration_mounting_rpy_deg": _r(rpy_deg(gross.C_fine), 6) if gross.C_fine is not None else None,
+               "acceleration_yaw_deg": _r(fine.yaw_deg) if fine else None,
+               "acceleration_yaw_sigma_deg": _r(fine.sigma_deg, 3) if fine else None,
+               "acceleration_correlation": _r(fine.correlation, 3) if fine else None},
+        misalignment_deg={"pitch": _r(mp) if mount_ok and not fine_only else None, "yaw": _r(my) if mount_ok else None,
                           "roll": _r(mr) if mount_ok else None,
                           "sigma_pitch": _r(sig_rpy[0], 3) if mount_ok else None,
                           "sigma_yaw": _r(sig_rpy[2], 3) if mount_ok else None})
@@ -322,6 +340,12 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     for key in ("imu.arw_deg_rt_h", "imu.vrw_m_s_rt_h"):
         if est[key]["observable"]:
             written[key] = float(f"{est[key]['value']:.3g}")
+    if gross_differs:
+        how = "from the directions of" if gross.by_directions else "IMU specific force vs"
+        warnings.insert(0, f"imu.mounting_rpy_deg {list(cfg.imu.mounting_rpy_deg)} is not the data's gross mounting: "
+                        f"the IMU axes map to the body axes as {[round(a, 1) for a in gross_rpy]} deg ({how} the "
+                        f"GNSS horizontal accelerations); write imu.mounting_rpy_deg: "
+                        f"{written['imu.mounting_rpy_deg']} (calibrated.yaml carries it)")
     result = {
         "kind": "calibration",
         "trial": str(trial.path),
@@ -333,6 +357,8 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
         "warnings": warnings,
         "runs": runs,
         "gnss_kinematics_source": kin.source,
+        "platform": mot.platform,
+        "moving_speed_m_s": _r(mot.min_speed_m_s, 3),
         "moving_gnss_epochs": moving,
     }
     calibrated = calibrated_mapping(data, written, cfg, out_dir)

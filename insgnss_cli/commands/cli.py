@@ -393,16 +393,13 @@ def calibrate(
     data: calibration.json and calibrated.yaml in output.dir (docs/calibration.md)."""
     cfg, data = load_config(config, set_)
     from insgnss_cli.calibrate.run import run_calibration
+    from insgnss_cli.calibrate.summary import summary_lines
     from insgnss_cli.paths import check_output_dir
 
     check_output_dir(cfg.output.dir)
     res = run_calibration(cfg, data, progress=lambda m: err_console.print(f"calibrate: {m}", highlight=False))
-    for key, e in res["estimates"].items():
-        sig = e["sigma"]
-        shown = "not observable" if e["observable"] in (False, [False, False, False]) else f"{e['value']} ± {sig}"
-        note = f"  {e['note']}" if e["note"] else ""
-        console.print(f"  {key}: {shown} {e['unit']} (config: {e['config_value']}){note}", highlight=False,
-                      soft_wrap=True)
+    for line in summary_lines(res):
+        console.print(line, highlight=False, soft_wrap=True, markup=False)
     for w in res["warnings"]:
         err_console.print(f"[yellow]warning:[/yellow] {w}", highlight=False, soft_wrap=True)
     console.print(f"wrote {cfg.output.dir}: calibration.json, calibrated.yaml", highlight=False)

@@ -8,6 +8,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from insgnss_cli.decode import EPHEMERIS_INPUTS, RAW_OBSERVATION_INPUTS
 from insgnss_cli.errors import InputError
 from insgnss_cli.gnss.spp import SppConfig, SppResult, spp_batch
 from insgnss_cli.schema import SYSTEM_NAMES, make_group
@@ -18,10 +19,11 @@ def run_spp(trial: Trial, config: SppConfig | None = None) -> SppResult:
     """SPP + Doppler velocity for every epoch of the trial's /gnss/obs."""
     for name in ("gnss/obs", "gnss/epochs"):
         if name not in trial:
-            raise InputError(f"trial has no /{name}: SPP needs RANGE/RANGECMP and GPSEPHEM/RAWEPHEM", str(trial.path))
+            raise InputError(f"trial has no /{name}: SPP needs raw observations ({RAW_OBSERVATION_INPUTS}) and "
+                             f"broadcast ephemerides ({EPHEMERIS_INPUTS})", str(trial.path))
     if "gnss/ephemeris" not in trial and "gnss/glonass_ephemeris" not in trial:
         raise InputError("trial has no /gnss/ephemeris (nor /gnss/glonass_ephemeris): SPP needs broadcast "
-                         "ephemerides (GPSEPHEM/RAWEPHEM, RINEX navigation)", str(trial.path))
+                         f"ephemerides ({EPHEMERIS_INPUTS})", str(trial.path))
     iono = trial.groups.get("gnss/iono")
     alpha = np.asarray(iono.attrs["alpha"]) if iono is not None else None
     beta = np.asarray(iono.attrs["beta"]) if iono is not None else None

@@ -8,8 +8,13 @@ Figures (all from the filter's own innovations and covariance):
 * ``max_position_sigma_m`` — the 99th percentile of the horizontal 1σ while GNSS was available
   (σ's growing inside outages are expected and not counted, nor the few rows between an outage's
   end and the first fix after it);
-* ``course_minus_heading_deg`` — median of course over ground − heading while moving faster than
-  3 m/s (≈ 0 for a car; a large value with bad innovations points at ``imu.mounting_rpy_deg``).
+* ``course_minus_heading_deg`` — median of course over ground − heading while moving (faster than
+  ``MOVING_M_S`` and than ``COURSE_SIGMA_FACTOR`` × the solution's horizontal velocity σ, i.e. a
+  course σ below ~10°: a walk counts), taken about the circular mean so that values around ±180°
+  do not split (≈ 0 for a car, within a few tens of degrees for a hand-held unit; a large value
+  with bad innovations points at ``imu.mounting_rpy_deg``, and the message gives the mounting
+  that turns the forward axis onto the course by the nearest multiple of 90°, composed with the
+  configured one: calibrate/mounting.py ``turned_mounting``).
 
 Thresholds (:data:`LIMITS`): a consistent filter sits far inside ``degraded``; ``diverged`` means
 the solution cannot be trusted (the command exits 3).
@@ -17,7 +22,7 @@ the solution cannot be trusted (the command exits 3).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -29,7 +34,8 @@ LIMITS = {
     "max_position_sigma_m": (10.0, 100.0),
 }
 MIN_ROWS = 20  # kinds with fewer innovation rows are not judged
-MOVING_M_S = 3.0
+MOVING_M_S = 0.5
+COURSE_SIGMA_FACTOR = 6.0  # σ_course ≈ σ_v / v: below 1/6 rad ≈ 10°
 MOUNTING_HINT_DEG = 20.0
 
 
@@ -44,16 +50,22 @@ def course_minus_heading_deg(solution: Mapping[str, np.ndarray]) -> float | None
     v = np.asarray(solution["v_enu"], dtype=float)
     speed = np.hypot(v[:, 0], v[:, 1])
     moving = speed > MOVING_M_S
+    if "sigma_v_enu" in solution:
+        sig = np.asarray(solution["sigma_v_enu"], dtype=float)
+        moving &= speed > COURSE_SIGMA_FACTOR * np.hypot(sig[:, 0], sig[:, 1])
     if moving.sum() < 10:
         return None
     course = np.arctan2(v[moving, 0], v[moving, 1])
     d = np.angle(np.exp(1j * (course - np.asarray(solution["heading"], dtype=float)[moving])))
-    return float(np.degrees(np.median(d)))
+    centre = float(np.angle(np.mean(np.exp(1j * d))))
+    median = centre + float(np.median(np.angle(np.exp(1j * (d - centre)))))
+    return float(np.degrees(np.angle(np.exp(1j * median))))
 
 
 def assess(innovations: Mapping[str, Mapping] | None, solution: Mapping[str, np.ndarray],
-           update_counts: Mapping[str, int]) -> dict:
-    """The ``health`` block of report.json: verdict, figures, and one message per finding."""
+           update_counts: Mapping[str, int], mounting_rpy_deg: Sequence[float] = (0.0, 0.0, 0.0)) -> dict:
+    """The ``health`` block of report.json: verdict, figures, and one message per finding;
+    ``mounting_rpy_deg`` is the configured ``imu.mounting_rpy_deg`` (the mounting hint turns it)."""
     findings: list[tuple[int, str]] = []
     kinds = {}
     tested = rejected = 0
@@ -90,9 +102,15 @@ def assess(innovations: Mapping[str, Mapping] | None, solution: Mapping[str, np.
     level = max((f[0] for f in findings), default=0)
     messages = [m for _, m in sorted(findings, key=lambda f: -f[0])]
     if level and course is not None and abs(course) > MOUNTING_HINT_DEG:
-        messages.append(f"the heading differs from the course over ground by {course:+.0f}° while moving: "
-                        f"the IMU may be rotated about z by about {round(course / 90.0) * 90 or course:+.0f}°; "
-                        "check imu.mounting_rpy_deg")
+        from insgnss_cli.calibrate.mounting import turned_mounting
+
+        # the nearest multiple of 90° (the heading of a run with a wrong mounting is itself doubtful)
+        turn = round(course / 90.0) * 90.0 or course
+        turned = [round(a, 1) + 0.0 for a in turned_mounting(mounting_rpy_deg, turn)]
+        messages.append(f"the heading differs from the course over ground by {course:+.0f}° while moving: the "
+                        f"IMU's forward axis may be turned about z; try imu.mounting_rpy_deg: {turned} (the "
+                        f"configured {[float(a) for a in mounting_rpy_deg]} turned by {turn:+.0f}°; "
+                        "insgnss calibrate estimates the exact value from the data)")
     return {
         "verdict": ("ok", "degraded", "diverged")[level],
         "rejected_fraction": rejected_fraction,

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from insgnss_cli.config import Config, ReferenceCfg, outage_windows
+from insgnss_cli.decode import RAW_OBSERVATION_INPUTS
 from insgnss_cli.errors import InputError
 from insgnss_cli.estimation.measurements.lc import LcMeasurement, enu_cov_to_ecef
 from insgnss_cli.estimation.measurements.tc import TcModel, TcSettings, isb_systems_for, tc_epochs, tc_loop_epochs
@@ -36,8 +37,8 @@ def gnss_measurements(trial: Trial, cfg: Config, t0: float, span_s: float,
     if source == "spp" and "gnss/obs" not in trial:
         need = "tight coupling (filter.coupling: tc)" if cfg.filter.coupling == "tc" else "gnss.source: spp"
         raise InputError(f"{need} needs raw pseudoranges and the trial has none: give receiver logs with raw "
-                         "observations (NovAtel RANGE/RANGECMP, u-blox RXM-RAWX, RINEX observation files, RTCM 3 "
-                         "MSM), or use filter.coupling: lc with gnss.source bestpos or text",
+                         f"observations ({RAW_OBSERVATION_INPUTS}), or use filter.coupling: lc with gnss.source "
+                         "bestpos or text",
                          "filter.coupling" if cfg.filter.coupling == "tc" else "gnss.source")
     selection_info: dict = {}
     if source == "spp":
