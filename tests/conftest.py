@@ -33,3 +33,16 @@ def demo_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
         assert res.returncode in (0, 3), res.stderr
     return out
+
+
+# what user-facing text (console, calibration.json) must not carry: a σ printed as None, a unit
+# after "not observable", source-file or module names, car-only words (issue 28 item 6)
+INTERNALS = (r"\bNone\b", r"not observable (s|deg|m)\b", r"\w\.py\b", r"pipeline", r"engine", r"lc_epochs")
+
+
+def assert_no_internals(text: str) -> None:
+    import re
+
+    for leak in INTERNALS:
+        m = re.search(leak, text)
+        assert m is None, f"{leak!r} in: ...{text[max(0, m.start() - 200):m.end() + 100]}..."

@@ -18,8 +18,9 @@ import yaml
 
 from insgnss_cli.calibrate.mounting import C_of_rpy
 from insgnss_cli.calibrate.run import run_calibration
+from insgnss_cli.calibrate.summary import summary_lines
 from insgnss_cli.config import Config, load_config
-from tests.conftest import ROOT, shared_file
+from tests.conftest import ROOT, assert_no_internals, shared_file
 
 DRIVE = "rtklibexplorer-gnss-imu/drive_0708/imu_1934.csv"
 OUTAGES_30 = "gnss.outages={first_s: 60, every_s: 60, length_s: 30}"
@@ -62,6 +63,15 @@ def test_real_drive_reproduces_hand_calibration(drive_calibration):
     cal = yaml.safe_load((out / "calibrated.yaml").read_text())
     assert list(cal) == ["trial", "reference", "filter", "imu", "gnss", "alignment", "constraints", "output"]
     assert cal["imu"]["time_offset_s"] == res["written"]["imu.time_offset_s"]
+
+
+def test_real_drive_messages_without_internals(drive_calibration):
+    """Issue 28 item 6 on the car: the console lines and calibration.json name no source file,
+    print no "± None" and no unit after "not observable"."""
+    res, out = drive_calibration
+    assert res["platform"] == "vehicle" and res["moving_speed_m_s"] == 3.0
+    assert_no_internals("\n".join(summary_lines(res) + res["warnings"]))
+    assert_no_internals((out / "calibration.json").read_text())
 
 
 def test_real_drive_calibrated_config_outage_drift(drive_calibration, tmp_path):
@@ -133,6 +143,8 @@ def test_no_motion_is_not_observable(tmp_path):
     cfg, data = _sim_config(tmp_path / "static" / "trial.h5", tmp_path / "cal")
     res = run_calibration(cfg, data)
     est = res["estimates"]
+    assert res["platform"] == "static"
+    assert_no_internals("\n".join(summary_lines(res)))
     for key in ("imu.mounting_rpy_deg", "gnss.lever_arm_m", "imu.time_offset_s"):
         assert "not observable" in est[key]["note"], est[key]
         assert est[key]["value"] is None or key == "gnss.lever_arm_m"

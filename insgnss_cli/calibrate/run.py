@@ -142,7 +142,8 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     # ---- IMU time offset
     say("time offset")
     lever_cfg = np.asarray(cfg.gnss.lever_arm_m, dtype=float)
-    to = kin_mod.time_offset(ii, kin, gross.C, rng, lever_cfg) if moving >= kin_mod.MIN_EPOCHS else None
+    C_lag = gross.C_fine if gross.by_directions else gross.C  # the directions turn f_x, f_y by more than 10°
+    to = kin_mod.time_offset(ii, kin, C_lag, rng, lever_cfg) if moving >= kin_mod.MIN_EPOCHS else None
     cfg_off = cfg.imu.time_offset_s
     if to is None:
         offset, off_ok = cfg_off, False
