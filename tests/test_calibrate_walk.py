@@ -152,15 +152,18 @@ def test_walk_processed_with_the_calibrated_mounting(walk_calibration, tmp_path)
     assert abs(c_cal) < 6.0 and abs(c_cal) < abs(c_hand), (c_cal, c_hand)
 
 
-def test_walk_lc_with_the_default_mounting_hints_the_value_to_write(tmp_path):
-    cfg = _walk_config(tmp_path, filter={"kind": "ekf", "coupling": "lc", "states": 15},
+@pytest.mark.parametrize("coupling,states,verdict", [("tc", 17, "ok"), ("lc", 15, "degraded")])
+def test_walk_with_the_default_mounting_hints_the_value_to_write(tmp_path, coupling, states, verdict):
+    """TC stays consistent with any yaw (its heading is then the IMU's y axis'), LC degrades: both
+    say the mounting to try, composed with the configured one."""
+    cfg = _walk_config(tmp_path, filter={"kind": "ekf", "coupling": coupling, "states": states},
                        imu={"mounting_rpy_deg": [0.0, 0.0, 0.0]})
-    del_alignment = yaml.safe_load(cfg.read_text())
-    del del_alignment["alignment"]  # a new user's config: the default alignment
-    cfg.write_text(yaml.safe_dump(del_alignment, sort_keys=False))
-    report = _process(cfg, tmp_path / "lc")
+    data = yaml.safe_load(cfg.read_text())
+    del data["alignment"]  # a new user's config: the default alignment
+    cfg.write_text(yaml.safe_dump(data, sort_keys=False))
+    report = _process(cfg, tmp_path / coupling)
     h = report["health"]
-    assert h["verdict"] != "ok" and abs(_wrap(h["course_minus_heading_deg"] - 180.0)) < 45.0, h
+    assert h["verdict"] == verdict and abs(_wrap(h["course_minus_heading_deg"] - 180.0)) < 45.0, h
     hint = next(m for m in h["messages"] if "course over ground" in m)
     triple = json.loads(re.search(r"try imu\.mounting_rpy_deg: (\[[^\]]*\])", hint).group(1))
     assert np.allclose(C_of_rpy(triple), C_of_rpy([0.0, 0.0, 180.0]), atol=1e-9), hint

@@ -235,9 +235,9 @@ def process(
                   highlight=False, soft_wrap=True)
     for w in res.report.get("warnings", []):  # what the run dropped or doubted (report.json warnings)
         err_console.print(f"[yellow]warning:[/yellow] {w}", highlight=False, soft_wrap=True)
+    for m in health["messages"]:  # an ok run may carry the mounting hint (evaluate/health.py)
+        err_console.print(f"[yellow]warning:[/yellow] {m}", highlight=False, soft_wrap=True)
     if health["verdict"] != "ok":
-        for m in health["messages"]:
-            err_console.print(f"[yellow]warning:[/yellow] {m}", highlight=False, soft_wrap=True)
         err_console.print(f"[yellow]warning:[/yellow] filter health: {health['verdict']} (report.json health)",
                           highlight=False, soft_wrap=True)
     if health["verdict"] == "diverged":

@@ -14,7 +14,9 @@ Figures (all from the filter's own innovations and covariance):
   do not split (≈ 0 for a car, within a few tens of degrees for a hand-held unit; a large value
   with bad innovations points at ``imu.mounting_rpy_deg``, and the message gives the mounting
   that turns the forward axis onto the course by the nearest multiple of 90°, composed with the
-  configured one: calibrate/mounting.py ``turned_mounting``).
+  configured one: calibrate/mounting.py ``turned_mounting``). Beyond ``MOUNTING_WARN_DEG`` the
+  message is given without any other finding too (the verdict unchanged): a tightly coupled run
+  can be consistent with any yaw, its heading is then that of the IMU's axes, not the course's.
 
 Thresholds (:data:`LIMITS`): a consistent filter sits far inside ``degraded``; ``diverged`` means
 the solution cannot be trusted (the command exits 3).
@@ -36,7 +38,8 @@ LIMITS = {
 MIN_ROWS = 20  # kinds with fewer innovation rows are not judged
 MOVING_M_S = 0.5
 COURSE_SIGMA_FACTOR = 6.0  # σ_course ≈ σ_v / v: below 1/6 rad ≈ 10°
-MOUNTING_HINT_DEG = 20.0
+MOUNTING_HINT_DEG = 20.0  # with a finding: the mounting may be its cause
+MOUNTING_WARN_DEG = 45.0  # without one (a TC run can be consistent with any yaw): the heading is not the course's
 
 
 def _grade(value: float | None, limits: tuple[float, float]) -> int:
@@ -101,7 +104,7 @@ def assess(innovations: Mapping[str, Mapping] | None, solution: Mapping[str, np.
     course = course_minus_heading_deg(solution)
     level = max((f[0] for f in findings), default=0)
     messages = [m for _, m in sorted(findings, key=lambda f: -f[0])]
-    if level and course is not None and abs(course) > MOUNTING_HINT_DEG:
+    if course is not None and abs(course) > (MOUNTING_HINT_DEG if level else MOUNTING_WARN_DEG):
         from insgnss_cli.calibrate.mounting import turned_mounting
 
         # the nearest multiple of 90° (the heading of a run with a wrong mounting is itself doubtful)
