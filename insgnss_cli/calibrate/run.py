@@ -100,7 +100,7 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     meas, _ = gnss_measurements(trial, no_outages, t0, span)
     track = kin_mod.gnss_track(meas)
     mot = kin_mod.motion(track)
-    still = f"nothing moves (no GNSS epoch above {mot.min_speed_m_s:.2g} m/s)"
+    still = f"nothing moves (fewer than {kin_mod.MIN_EPOCHS} GNSS epochs above {mot.min_speed_m_s:.2g} m/s)"
     est: dict[str, dict] = {}
 
     # ---- GNSS velocity latency
@@ -142,7 +142,8 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
     # ---- IMU time offset
     say("time offset")
     lever_cfg = np.asarray(cfg.gnss.lever_arm_m, dtype=float)
-    C_lag = gross.C_fine if gross.by_directions else gross.C  # the directions turn f_x, f_y by more than 10°
+    # scanned in the frame turned by the direction yaw when that decided: a turn mixes f_x and f_y
+    C_lag = gross.C_fine if gross.by_directions else gross.C
     to = kin_mod.time_offset(ii, kin, C_lag, rng, lever_cfg) if moving >= kin_mod.MIN_EPOCHS else None
     cfg_off = cfg.imu.time_offset_s
     if to is None:
@@ -238,8 +239,9 @@ def run_calibration(cfg: Config, data: dict, out_dir: Path | None = None, progre
         if offset_joint is not None:
             value, sigma, how = offset_joint[0], offset_joint[1], "regression joint with the lever arm"
         est["imu.time_offset_s"] = _entry(
-            value, sigma, "s", "IMU time = tag + offset; the offset minimising the "
-            "residual of the body-frame f_x, f_y, omega_z (gross mounting) against the GNSS lateral and "
+            value, sigma, "s", "IMU time = tag + offset; the offset minimising the residual of the body-frame "
+            "f_x, f_y, omega_z (gross mounting; turned by the direction yaw when that decided it) against the GNSS "
+            "lateral and "
             "along-track acceleration and -heading rate (antenna lever-arm terms of the configured lever arm "
             f"included) from {kin.source}, same averaging kernel on both sides, {kin_mod.HIGHPASS_S:g} s "
             "high-pass, lags +-1 s by 0.01 s, parabolic minimum, bootstrap sigma over 20 blocks; then refined with the "
