@@ -3,11 +3,14 @@ latency, the IMU mounting, the antenna lever arm and the IMU's driving noise fro
 itself; write ``calibration.json`` and ``calibrated.yaml`` (the config with the values filled in)
 into ``output.dir`` (built in a temporary sibling and swapped in: rundir.run_folder).
 
-Order (each step uses the ones before): velocity latency (GNSS only) → gross mounting (IMU vs
-GNSS accelerations, multiples of 90°) → IMU time offset (in the gross body frame) → filter runs
-without the NHC for the residual misalignment (pitch, yaw), iterated until the correction is below
-``MIS_CONVERGED_DEG`` (at most ``MAX_RUNS``) → lever arm from the last run → noise from the static
-span. The methods are in kinematics.py, mounting.py, lever.py and noise.py; docs/calibration.md.
+Order (each step uses the ones before): moving-speed threshold (3 m/s for a car, from the GNSS
+velocity σ below car speeds: kinematics.motion) → velocity latency (GNSS only) → gross mounting
+(IMU vs GNSS accelerations, multiples of 90°; on a walk by the acceleration directions, which
+also give the fine yaw) → IMU time offset (in the gross body frame) → filter runs without the
+NHC for the residual misalignment (pitch, yaw), iterated until the correction is below
+``MIS_CONVERGED_DEG`` (at most ``MAX_RUNS``; without enough straight motion the direction yaw
+stands) → lever arm from the last run → noise from the static span. The methods are in
+kinematics.py, mounting.py, lever.py and noise.py (console lines: summary.py); docs/calibration.md.
 GNSS outages configured are ignored here (every fix is used); everything else of the config
 (filter, alignment, ZUPT) is kept for the internal runs, which write into a temporary folder.
 """
