@@ -176,7 +176,8 @@ class RunOutputs:
                               innovations=innovations)
         if report.get("reasons"):  # output.skip_s past the end: say so once, not only in every cell
             self.warnings.append(report["reasons"]["rms"])
-        report["health"] = to_json_safe(assess(report.get("innovations"), solution, loop.gating))
+        report["health"] = to_json_safe(assess(report.get("innovations"), solution, loop.gating,
+                                                cfg.imu.mounting_rpy_deg))
         report["visibility_windows"] = visibility_windows_report(cfg.gnss.visibility, errors, self.t0)
         report["reference_available"] = errors is not None
         if self.smoothed is not None:
