@@ -101,7 +101,7 @@ def test_skip_past_the_end_says_nothing_was_evaluated(tmp_path):
     """output.skip_s longer than the run: every statistic is null and report.json's reasons, the md
     cells, the console and the HTML report's null cells say that skip_s exceeds the run — not "no
     reference velocity" or "not available"."""
-    from insgnss_cli.evaluate.html import null_reason
+    from insgnss_cli.evaluate.reasons import null_reason
 
     rep = _report(_errors(attitude=True), skip_s=500.0)
     assert rep["evaluation"]["epochs"] == 0 and rep["rms"]["position_enu_m"] == [None] * 3

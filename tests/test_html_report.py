@@ -95,7 +95,10 @@ def test_header_names_the_run_folder_not_its_temporary_build_folder(demo: Path, 
 def test_first_screen_names_the_config_file_when_the_run_recorded_it(demo: Path, tmp_path: Path) -> None:
     import h5py
 
+    assert "configs/demo.yaml</dd>" in render_html(demo)  # process records the config it ran
     run = _copy_run(demo, tmp_path / "run", json.loads((demo / "report.json").read_text()))
+    with h5py.File(run / "solution.h5", "a") as f:
+        del f.attrs["config_path"]  # a run folder from before the path was recorded
     assert "path is not recorded in the run" in render_html(run)
     with h5py.File(run / "solution.h5", "a") as f:
         f.attrs["config_path"] = "/data/drives/2024-02-08/ekf.yaml"

@@ -67,7 +67,8 @@ def export(
 ) -> None:
     """Export a run's solution as KML, GeoJSON, RTKLIB .pos or CSV, or a trial's observations and navigation as
     RINEX 3.04 (docs/export-formats.md)."""
-    from insgnss_cli.commands.export import export_solution, format_from_suffix, source_kind
+    from insgnss_cli.commands.export import export_solution, format_from_suffix
+    from insgnss_cli.encode.track import source_kind
 
     kind = source_kind(source)
     fmt = (format_ or ("rinex" if kind == "trial" else format_from_suffix(output))).lower()
