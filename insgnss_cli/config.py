@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -633,7 +634,7 @@ def _shown(steps: list[str | int]) -> str:
 
 
 def _abs(base: Path, p: Path) -> Path:
-    return p if p.is_absolute() else (base / p)
+    return Path(os.path.normpath(p if p.is_absolute() else base / p))  # no "configs/../out" in messages
 
 
 def resolve_paths(cfg: Config, base: Path) -> Config:

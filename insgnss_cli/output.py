@@ -84,9 +84,10 @@ def _evaluate(solution: dict, reference: dict | None, cfg: Config, t0: float, wi
             span = f"reference {t[0]:.3f} … {t[-1]:.3f} s" if len(t) else "reference empty"
             warnings.append(f"{exc} ({span}, solution {solution['t'][0]:.3f} … "
                             f"{solution['t'][-1]:.3f} s GPS): no error statistics")
-    if errors is not None:
-        note = height_datum_note(errors.pos_enu[:, 2])
-        if note is not None and note not in warnings:
+    declared = getattr(cfg.reference, "height", "ellipsoidal") == "msl" or cfg.gnss.height == "msl"
+    if errors is not None and not declared and not any(w.startswith("height:") for w in warnings):
+        note = height_datum_note(errors.pos_enu[:, 2])  # once per run (the first solution evaluated)
+        if note is not None:
             warnings.append(note)
     return errors, (outage_drift(errors, windows_abs) if errors is not None else [])
 

@@ -90,16 +90,27 @@ def test_process_replaces_its_own_earlier_run(trial, tmp_path):
 
 # 2, 3 --------------------------------------------------------------- heights and self-scoring
 def test_msl_reference_without_its_declaration_is_said(trial, tmp_path):
-    # the reference's heights read as MSL with N = 25 m: 25 m above the solution's, as an MSL file
-    # read as ellipsoidal is 25 m below; either way a constant of a geoid undulation's size
-    cfg = _config(tmp_path, trial, reference={"path": "trial", "height": "msl", "geoid_undulation_m": 25.0})
+    # the reference 25 m up, as an MSL file read as ellipsoidal sits N below: a constant of a geoid
+    # undulation's size, said once per run (forward and smoothed evaluations alike)
+    cfg = _config(tmp_path, trial, reference={"path": "trial", "datum_offset_enu_m": [0.0, 0.0, 25.0]},
+                  smoother={"enabled": True})
     res = cli("process", str(cfg))
     assert res.exit_code == 0, res.output
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     note = [w for w in report["warnings"] if w.startswith("height:")]
-    assert note and "MSL" in note[0], report["warnings"]
+    assert len(note) == 1 and "MSL" in note[0], report["warnings"]
     assert abs(float(note[0].split("constant ")[1].split(" m")[0]) + 25.0) < 1.0, note[0]
     assert "reference.height: msl" in res.output
+
+
+def test_a_declared_msl_reference_is_not_doubted(trial, tmp_path):
+    # the walk's case: reference.height msl given; what offset remains is the reference's datum, not
+    # an undeclared MSL height
+    cfg = _config(tmp_path, trial, reference={"path": "trial", "height": "msl", "geoid_undulation_m": 25.0})
+    res = cli("process", str(cfg))
+    assert res.exit_code == 0, res.output
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert not [w for w in report.get("warnings", []) if w.startswith("height:")]
 
 
 def test_a_correct_reference_gives_no_height_warning(trial, tmp_path):
@@ -256,4 +267,12 @@ def test_kml_descriptions_use_english_ordinals():
 
     assert [ordinal(n) for n in (2, 3, 4, 11, 12, 13, 21, 22, 101, 111)] == [
         "2nd", "3rd", "4th", "11th", "12th", "13th", "21st", "22nd", "101st", "111th"]
+
+
+def test_messages_name_normalised_paths(trial, tmp_path):
+    (tmp_path / "configs").mkdir()
+    cfg = _config(tmp_path / "configs", trial, out="../out")
+    res = cli("process", str(cfg))
+    assert res.exit_code == 0, res.output
+    assert f"wrote {tmp_path / 'out'}:" in res.output and "/../" not in res.output
 
