@@ -337,6 +337,99 @@ class GnssCfg(_Strict):
         return v
 
 
+class RtkCfg(_Strict):
+    """Carrier-phase relative positioning (``insgnss rtk``; gnss.source: rtk). GPS, Galileo, BeiDou and
+    QZSS ambiguities are fixed; GLONASS is used float-only (no inter-frequency bias calibration)."""
+
+    mode: Literal["kinematic", "static"] = Field("kinematic", description=(
+        "Rover dynamics: kinematic (random-walk position moved by the SPP Doppler velocity) or static (one "
+        "position for the whole run); insgnss rtk --mode overrides it. Example: kinematic"))
+    frequencies: Literal["l1", "l1+l2", "l1+l5", "l1+l2+l5"] = Field("l1+l2", description=(
+        "Carrier slots used: L1/E1/B1I, L2/E5b/B2I, L5/E5a/B2a; rover and base must track the same signal code in "
+        "a slot (L2C against L2P is refused with a warning). Example: l1+l2"))
+    systems: list[GnssSystemName] = Field(["GPS", "GALILEO", "BEIDOU", "QZSS"], description=(
+        "Systems used; double differences are formed within each system (GLONASS float-only). Example: [GPS, "
+        "GALILEO]"))
+    elevation_mask_deg: float = Field(10.0, ge=0, lt=90, description=(
+        "Elevation mask (at the base), degrees. Example: 15"))
+    max_age_s: float = Field(30.0, gt=0, description=(
+        "Largest time between a rover epoch and the base epoch used with it (age of corrections), s; rover epochs "
+        "without a base epoch this close fall back to single-point positions (status 5), counted. Example: 30"))
+    sigma_phase_m: float = Field(0.003, gt=0, description=(
+        "Phase σ per receiver, constant part a of σ² = a² + b²/sin²(el), m. Example: 0.003"))
+    sigma_phase_el_m: float = Field(0.003, ge=0, description=(
+        "Phase σ per receiver, elevation part b of σ² = a² + b²/sin²(el), m. Example: 0.003"))
+    code_phase_ratio: float = Field(100.0, gt=0, description=(
+        "Code σ over phase σ (RTKLIB stats-errratio). Example: 100"))
+    sigma_ambiguity_init_cycles: float = Field(30.0, gt=0, description=(
+        "Initial σ of a new single-differenced ambiguity, cycles. Example: 30"))
+    ambiguity_noise_cycles_rt_s: float = Field(1e-4, ge=0, description=(
+        "Random walk of the float ambiguities, cycles/√s. Example: 1e-4"))
+    position_noise_m_rt_s: float = Field(10.0, ge=0, description=(
+        "Kinematic rover: random walk of the position about its Doppler-velocity prediction, m/√s per axis. "
+        "Example: 10"))
+    initial_position_sigma_m: float = Field(30.0, gt=0, description=(
+        "σ per axis of the first position (the rover's SPP), m. Example: 30"))
+    ratio_threshold: float = Field(3.0, ge=1, description=(
+        "Ratio test: second-best over best squared norm of the LAMBDA candidates must reach this. Example: 3"))
+    min_success_rate: float = Field(0.999, ge=0, lt=1, description=(
+        "Smallest bootstrapped success rate of the decorrelated ambiguities for a fix (Teunissen 1998). "
+        "Example: 0.999"))
+    min_fix_ambiguities: int = Field(4, ge=1, description=(
+        "Fewest double-differenced ambiguities in a fixed set (full or partial). Example: 4"))
+    partial_ar: bool = Field(True, description=(
+        "When the full set fails, drop the lowest-elevation ambiguities one by one and try again. Example: true"))
+    partial_ar_max_drops: int = Field(8, ge=0, description=(
+        "Most ambiguities partial AR drops before giving up the epoch. Example: 8"))
+    fix_guard_p: float = Field(1e-4, gt=0, lt=1, description=(
+        "Wrong-fix guard: a fix whose ambiguity residual (â − ǎ)ᵀQ⁻¹(â − ǎ) exceeds the χ² quantile of this "
+        "tail probability (its jump from the float solution) is refused. Example: 1e-4"))
+    fix_guard_sigma: float = Field(4.0, gt=0, description=(
+        "Wrong-fix guard: a fix leaving a DD phase residual beyond this many σ is refused. Example: 4"))
+    fix_and_hold: bool = Field(True, description=(
+        "Feed fixed ambiguities back into the float filter (σ hold_sigma_cycles). Example: true"))
+    hold_sigma_cycles: float = Field(0.03, gt=0, description=(
+        "σ of the fix-and-hold pseudo-measurements, cycles. Example: 0.03"))
+    reject_sigma: float = Field(30.0, gt=0, description=(
+        "A DD phase innovation beyond this many σ of its prediction resets that ambiguity (a slip the tests "
+        "missed). Example: 30"))
+    max_gap_s: float = Field(120.0, gt=0, description=(
+        "A phase arc interrupted longer than this restarts its ambiguity, s. Example: 120"))
+    slip_gf_m: float = Field(0.05, gt=0, description=(
+        "Cycle slip: jump of the geometry-free phase combination between epochs, m. Example: 0.05"))
+    slip_mw_cycles: float = Field(5.0, gt=0, description=(
+        "Cycle slip: departure of the Melbourne–Wübbena combination from its arc mean, wide-lane cycles. "
+        "Example: 5"))
+    slip_doppler_cycles: float = Field(5.0, gt=0, description=(
+        "Cycle slip: phase change minus the Doppler-integrated change (epoch median removed), cycles. Example: 5"))
+    slip_doppler_max_gap_s: float = Field(2.0, gt=0, description=(
+        "Longest epoch gap over which the Doppler slip test is applied, s. Example: 2"))
+    base_check_m: float | None = Field(30.0, gt=0, description=(
+        "Refuse a base position farther than this from the base's own single-point solution (median), m; null "
+        "turns the check off. Example: 30"))
+
+    def settings(self, mode: str | None = None):
+        """The engine's SI settings (``gnss.rtk.engine.RtkSettings``)."""
+        from insgnss_cli.gnss.rtk.engine import RtkSettings
+        from insgnss_cli.gnss.rtk.resolve import ArSettings
+        from insgnss_cli.gnss.rtk.slips import SlipThresholds
+        from insgnss_cli.schema import SYSTEMS
+
+        return RtkSettings(
+            mode=mode or self.mode, frequencies=self.frequencies, systems=tuple(SYSTEMS[x] for x in self.systems),
+            elevation_mask_rad=math.radians(self.elevation_mask_deg), max_age_s=self.max_age_s,
+            sigma_phase_m=self.sigma_phase_m, sigma_phase_el_m=self.sigma_phase_el_m,
+            code_phase_ratio=self.code_phase_ratio, sigma_amb0_cycles=self.sigma_ambiguity_init_cycles,
+            q_amb_cycles_rt_s=self.ambiguity_noise_cycles_rt_s, q_pos_m_rt_s=self.position_noise_m_rt_s,
+            sigma_pos0_m=self.initial_position_sigma_m, reject_sigma=self.reject_sigma, max_gap_s=self.max_gap_s,
+            fix_and_hold=self.fix_and_hold, hold_sigma_cycles=self.hold_sigma_cycles,
+            ar=ArSettings(self.ratio_threshold, self.min_success_rate, self.min_fix_ambiguities, self.partial_ar,
+                          self.partial_ar_max_drops, self.fix_guard_p, self.fix_guard_sigma),
+            slips=SlipThresholds(self.slip_gf_m, self.slip_mw_cycles, self.slip_doppler_cycles,
+                                 self.slip_doppler_max_gap_s),
+            base_check_m=self.base_check_m)
+
+
 class AlignmentCfg(_Strict):
     mode: Literal["static", "kinematic", "given", "reference"] = Field("static", description=(
         "static: level on the first static_span_s, heading from the first GNSS velocity ≥ min_speed_m_s (or "
@@ -500,6 +593,8 @@ class Config(_Strict):
     smoother: SmootherCfg = Field(default_factory=SmootherCfg, description="Forward-backward smoothing")
     processing: ProcessingCfg = Field(default_factory=ProcessingCfg, description=(
         "Start and end time of processing (data outside is cut before the filter)"))
+    rtk: RtkCfg = Field(default_factory=RtkCfg, description=(
+        "Carrier-phase RTK/PPK against a base station (insgnss rtk)"))
     compare: dict[str, list[Any]] | None = Field(None, description=(
         "insgnss compare only: a matrix of dotted config keys and their values, every combination is run. "
         "Example: {filter.kind: [ekf, ukf]}"))

@@ -412,7 +412,7 @@ def _signed_sqrt(c: np.ndarray) -> np.ndarray:
     return np.sign(c) * np.sqrt(np.abs(c))
 
 
-def _ned_block(sig: np.ndarray, corr: np.ndarray) -> tuple[np.ndarray, ...]:
+def ned_block(sig: np.ndarray, corr: np.ndarray) -> tuple[np.ndarray, ...]:
     """sdn sde sdu sdne sdeu sdun from ENU σ's and correlations (ρ_en, ρ_eu, ρ_nu)."""
     se, sn, su = sig[:, 0], sig[:, 1], sig[:, 2]
     r = np.nan_to_num(corr, nan=0.0)
@@ -430,9 +430,9 @@ def write_pos(track: Track, out: Path) -> dict:
     times = np.char.replace(np.char.replace(calendar_strings(track.t), "-", "/"), "T", " ")
     lat, lon, h = _deg(track.col("lat")), _deg(track.col("lon")), track.col("h")
     q, ns = quality(track), track.col("n_sats", fill=0).astype(np.int64)
-    pos = _ned_block(track.col("sigma_pos_enu", 3), track.col("corr_pos_enu", 3, 0.0))
+    pos = ned_block(track.col("sigma_pos_enu", 3), track.col("corr_pos_enu", 3, 0.0))
     v = track.col("v_enu", 3)
-    vel = _ned_block(track.col("sigma_v_enu", 3), track.col("corr_v_enu", 3, 0.0))
+    vel = ned_block(track.col("sigma_v_enu", 3), track.col("corr_v_enu", 3, 0.0))
     age = np.nan_to_num(track.age, nan=0.0)
     week0 = int(track.t[0] // GPS_WEEK_S)
     week1 = int(track.t[-1] // GPS_WEEK_S)
@@ -450,24 +450,37 @@ def write_pos(track: Track, out: Path) -> dict:
         + (f"{track.gap_limit_s:.1f} s" if track.gap_limit_s is not None else "(no update times in the file)"),
         "% age(s)    : seconds since the last accepted GNSS update (0 when unknown)",
         "%",
-        "% (lat/lon/height=WGS84/ellipsoidal,Q=1:fix,2:float,3:sbas,4:dgps,5:single,6:ppp,7:dr,ns=# of satellites)",
-        "%  GPST                  latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)   sde(m)   sdu(m)  "
-        "sdne(m)  sdeu(m)  sdun(m) age(s)  ratio    vn(m/s)    ve(m/s)    vu(m/s)      sdvn     sdve     sdvu"
-        "    sdvne    sdveu    sdvun",
     ]
+    write_pos_lines(out, head, track.t, lat, lon, h, q, ns, pos, age, np.zeros(n), v, vel)
+    return {"dr_epochs": int(np.count_nonzero(q == Q_DR))}
+
+
+POS_COLUMNS = [
+    "% (lat/lon/height=WGS84/ellipsoidal,Q=1:fix,2:float,3:sbas,4:dgps,5:single,6:ppp,7:dr,ns=# of satellites)",
+    "%  GPST                  latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)   sde(m)   sdu(m)  "
+    "sdne(m)  sdeu(m)  sdun(m) age(s)  ratio    vn(m/s)    ve(m/s)    vu(m/s)      sdvn     sdve     sdvu"
+    "    sdvne    sdveu    sdvun",
+]
+
+
+def write_pos_lines(out: Path, head: list[str], t: np.ndarray, lat_deg: np.ndarray, lon_deg: np.ndarray,
+                    h: np.ndarray, q: np.ndarray, ns: np.ndarray, pos: tuple[np.ndarray, ...], age: np.ndarray,
+                    ratio: np.ndarray, v_enu: np.ndarray, vel: tuple[np.ndarray, ...]) -> None:
+    """An RTKLIB .pos file (atomically): ``head`` lines, the column header, one line per epoch.
+    ``pos``/``vel``: sdn sde sdu sdne sdeu sdun (:func:`ned_block`), v_enu (N, 3)."""
+    times = np.char.replace(np.char.replace(calendar_strings(t), "-", "/"), "T", " ")
     with atomic_path(out) as tmp, open(tmp, "w", encoding="ascii", newline="\n") as fh:
-        fh.write("\n".join(head) + "\n")
-        for i in range(n):
+        fh.write("\n".join([*head, *POS_COLUMNS]) + "\n")
+        for i in range(len(t)):
             fh.write(
-                f"{times[i]} {lat[i]:14.9f} {lon[i]:14.9f} {h[i]:10.4f} {q[i]:3d} {ns[i]:3d}"
+                f"{times[i]} {lat_deg[i]:14.9f} {lon_deg[i]:14.9f} {h[i]:10.4f} {q[i]:3d} {ns[i]:3d}"
                 f" {pos[0][i]:8.4f} {pos[1][i]:8.4f} {pos[2][i]:8.4f}"
                 f" {pos[3][i]:8.4f} {pos[4][i]:8.4f} {pos[5][i]:8.4f}"
-                f" {age[i]:6.2f} {0.0:6.1f}"
-                f" {v[i, 1]:10.5f} {v[i, 0]:10.5f} {v[i, 2]:10.5f}"
+                f" {age[i]:6.2f} {ratio[i]:6.1f}"
+                f" {v_enu[i, 1]:10.5f} {v_enu[i, 0]:10.5f} {v_enu[i, 2]:10.5f}"
                 f" {vel[0][i]:9.5f} {vel[1][i]:8.5f} {vel[2][i]:8.5f}"
                 f" {vel[3][i]:8.5f} {vel[4][i]:8.5f} {vel[5][i]:8.5f}\n"
             )
-    return {"dr_epochs": int(np.count_nonzero(q == Q_DR))}
 
 
 CSV_COLUMNS = (

@@ -1,0 +1,112 @@
+"""Zero-, single- and double-differenced observation residuals and the DD design matrix.
+
+Zero difference (one receiver, satellite s, slot f), residual against the model at position r:
+    code  y_P = P − (ρ(r) − c·dt_s + T)       phase  y_L = λL − (ρ(r) − c·dt_s + T)
+ρ with the Earth-rotation correction (``ephemeris.sagnac_rotate``), T Saastamoinen
+(``corrections.tropo_delay``); the ionosphere is left to cancel (short baselines).
+Single difference rover − base (receiver clock of the base cancels in the next step), double
+difference satellite i − reference j of the same system and slot (both clocks cancel):
+    DD y_L = −(e_i − e_j)·δr + λ_i N_i − λ_j N_j,      DD y_P = −(e_i − e_j)·δr
+with N the single-differenced ambiguities (cycles) and e the rover's unit lines of sight.
+Variances (RTKLIB's model, manual §E.7): σ² = a² + b²/sin²(el) per receiver for the phase,
+(code_ratio)² times that for the code; a DD group sharing a reference has covariance
+diag(σ²_SD,i) + σ²_SD,j (the common reference term).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from insgnss_cli.gnss import corrections as corr
+from insgnss_cli.gnss.ephemeris import sagnac_rotate
+from insgnss_cli.nav import earth
+
+
+@dataclass
+class ZeroDiff:
+    code: np.ndarray  # (..., S, F) m
+    phase: np.ndarray  # (..., S, F) m
+    los: np.ndarray  # (..., S, 3) unit receiver → satellite
+    el: np.ndarray  # (..., S) rad
+
+
+def zero_diff(sat_r: np.ndarray, cdt: np.ndarray, omega: np.ndarray, r_rx: np.ndarray, psr: np.ndarray,
+              phase_cycles: np.ndarray, wavelength_m: np.ndarray, tropo: bool = True) -> ZeroDiff:
+    """Residuals of one receiver at position r_rx ((3,) or (E, 1, 3) against sat arrays (E, S, ...))."""
+    r_rx = np.asarray(r_rx, dtype=float)
+    r_rot, _, rho = sagnac_rotate(sat_r, r_rx, omega)
+    los = (r_rot - r_rx) / rho[..., None]
+    flat = r_rx.reshape(-1, 3)
+    lat, lon, hgt = earth.ecef_to_geodetic(np.ascontiguousarray(flat))
+    lat, lon, hgt = (np.asarray(v).reshape(r_rx.shape[:-1]) for v in (lat, lon, hgt))
+    up = np.stack((np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)), axis=-1)
+    el = np.arcsin(np.clip(np.sum(los * up, axis=-1), -1.0, 1.0))
+    model = rho - cdt
+    if tropo:
+        ok = np.isfinite(el) & (el > 0)
+        t = np.zeros(el.shape)
+        shp = el.shape
+        t[ok] = corr.tropo_delay(np.broadcast_to(lat, shp)[ok], np.broadcast_to(hgt, shp)[ok], el[ok])
+        model = model + t
+    return ZeroDiff(psr - model[..., None], wavelength_m * phase_cycles - model[..., None], los, el)
+
+
+def sd_variance(el: np.ndarray, a_m: float, b_m: float) -> np.ndarray:
+    """σ² of one receiver's phase (m²), a + b/sin(el) model; both receivers: twice this."""
+    s = np.maximum(np.sin(el), 0.05)
+    return a_m**2 + (b_m / s) ** 2
+
+
+@dataclass
+class DdSet:
+    """Double differences of one epoch: rows (i, j, slot, is_phase)."""
+
+    sat: np.ndarray  # (M,) satellite index i
+    ref: np.ndarray  # (M,) reference satellite j
+    slot: np.ndarray  # (M,)
+    phase: np.ndarray  # (M,) bool
+    z: np.ndarray  # (M,) DD residual at the linearisation point, m
+    R: np.ndarray  # (M, M)
+
+
+def pick_references(system: np.ndarray, el: np.ndarray, usable: np.ndarray, slots: tuple[int, ...]
+                    ) -> dict[tuple[int, int], int]:
+    """The highest satellite of each (system, slot) among usable ones (usable (S, F))."""
+    refs = {}
+    for f in slots:
+        for sysc in np.unique(system):
+            cand = np.flatnonzero((system == sysc) & usable[:, f])
+            if len(cand) >= 2:
+                refs[(int(sysc), f)] = int(cand[np.argmax(el[cand])])
+    return refs
+
+
+def build_dd(system: np.ndarray, sd_code: np.ndarray, sd_phase: np.ndarray, var_sd: np.ndarray,
+             code_ok: np.ndarray, phase_ok: np.ndarray, refs_phase: dict, refs_code: dict,
+             code_ratio: float) -> DdSet:
+    """DD rows (phase first, then code) and their covariance; ``var_sd`` (S,) phase variance of
+    the single difference (both receivers)."""
+    sats, refs, slots, kinds, zs = [], [], [], [], []
+    for is_phase, refmap, ok, sd in ((True, refs_phase, phase_ok, sd_phase), (False, refs_code, code_ok, sd_code)):
+        for (sysc, f), j in refmap.items():
+            others = np.flatnonzero((system == sysc) & ok[:, f])
+            others = others[others != j]
+            sats.append(others)
+            refs.append(np.full(len(others), j))
+            slots.append(np.full(len(others), f))
+            kinds.append(np.full(len(others), is_phase))
+            zs.append(sd[others, f] - sd[j, f])
+    if not sats:
+        e = np.zeros(0, dtype=np.int64)
+        return DdSet(e, e, e, np.zeros(0, bool), np.zeros(0), np.zeros((0, 0)))
+    sat, ref, slot = (np.concatenate(v).astype(np.int64) for v in (sats, refs, slots))
+    phase = np.concatenate(kinds).astype(bool)
+    z = np.concatenate(zs)
+    scale = np.where(phase, 1.0, code_ratio**2)
+    var_i = var_sd[sat] * scale
+    var_j = var_sd[ref] * scale
+    same = (ref[:, None] == ref[None, :]) & (slot[:, None] == slot[None, :]) & (phase[:, None] == phase[None, :])
+    R = np.where(same, var_j[:, None], 0.0) + np.diag(var_i)
+    return DdSet(sat, ref, slot, phase, z, R)

@@ -1,0 +1,325 @@
+"""The RTK/PPK epoch loop: base matching, slips, the float EKF, ambiguity resolution, output.
+
+For every rover epoch: the base epoch nearest in time within ``max_age_s`` (tags a few ms apart
+are matched; each receiver is modelled at its own tag, see ``observations``), satellites above the
+mask with code and phase at both receivers, slips of either receiver reset their ambiguities,
+the float update on DD phase and code, then AR (``resolve``) and, with fix-and-hold, the fixed
+DD ambiguities fed back as pseudo-measurements of σ ``hold_sigma_cycles``. Without a base within
+the age limit the epoch takes the rover's SPP (status 5, counted); with a base but no usable phase
+DD, the code-DD solution (status 4, DGPS). Status codes are RTKLIB's Q: 1 fixed, 2 float,
+4 DGPS, 5 single.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from insgnss_cli.errors import InputError
+from insgnss_cli.gnss.rtk import dd as ddm
+from insgnss_cli.gnss.rtk.filter import RtkFilter
+from insgnss_cli.gnss.rtk.observations import FREQUENCY_SLOTS, N_SLOTS, build_receiver, omega_of, plan_signals
+from insgnss_cli.gnss.rtk.resolve import ArSettings, resolve
+from insgnss_cli.gnss.rtk.slips import SlipThresholds, detect_slips
+from insgnss_cli.gnss.spp import SppConfig, has_fix, spp_batch
+from insgnss_cli.nav import earth
+from insgnss_cli.schema import SYSTEMS
+
+Q_FIX, Q_FLOAT, Q_DGPS, Q_SINGLE = 1, 2, 4, 5
+
+
+@dataclass(frozen=True)
+class RtkSettings:
+    """Engine settings in SI (``config.RtkCfg.settings()`` makes them from the rtk: section)."""
+
+    mode: str = "kinematic"
+    frequencies: str = "l1+l2"
+    systems: tuple[int, ...] = (SYSTEMS["GPS"], SYSTEMS["GALILEO"], SYSTEMS["BEIDOU"], SYSTEMS["QZSS"])
+    elevation_mask_rad: float = float(np.deg2rad(15.0))
+    max_age_s: float = 30.0
+    sigma_phase_m: float = 0.003
+    sigma_phase_el_m: float = 0.003
+    code_phase_ratio: float = 100.0
+    sigma_amb0_cycles: float = 30.0
+    q_amb_cycles_rt_s: float = 1e-4
+    q_pos_m_rt_s: float = 10.0
+    sigma_pos0_m: float = 30.0
+    reject_sigma: float = 30.0
+    max_gap_s: float = 120.0
+    fix_and_hold: bool = True
+    hold_sigma_cycles: float = 0.03
+    ar: ArSettings = field(default_factory=ArSettings)
+    slips: SlipThresholds = field(default_factory=SlipThresholds)
+    base_check_m: float | None = 30.0
+
+
+@dataclass
+class RtkResult:
+    columns: dict[str, np.ndarray]  # the /gnss/rtk group
+    r_e: np.ndarray  # (E, 3) output positions
+    r_float_e: np.ndarray  # (E, 3) float solution of every epoch (NaN without one)
+    P_float_e: np.ndarray  # (E, 3, 3)
+    P_e: np.ndarray  # (E, 3, 3) covariance of the output position
+    slips: dict[str, int]
+    warnings: list[str]
+    counts: dict[str, int]
+
+
+def _match_base(t_rover: np.ndarray, t_base: np.ndarray, max_age_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the nearest base epoch of each rover epoch (−1 beyond the age limit) and its age."""
+    if not len(t_base):
+        return np.full(len(t_rover), -1), np.full(len(t_rover), np.inf)
+    j = np.clip(np.searchsorted(t_base, t_rover), 1, len(t_base) - 1) if len(t_base) > 1 else np.zeros(
+        len(t_rover), dtype=np.int64)
+    if len(t_base) > 1:
+        j = np.where(np.abs(t_base[j - 1] - t_rover) <= np.abs(t_base[j] - t_rover), j - 1, j)
+    age = np.abs(t_rover - t_base[j])
+    return np.where(age <= max_age_s, j, -1), age
+
+
+def _span(t: np.ndarray) -> str:
+    return f"{t[0]:.1f}–{t[-1]:.1f}" if len(t) else "none"
+
+
+def _check_base_position(base_obs, base_epochs, eph, glo_eph, r_base: np.ndarray, limit_m: float | None,
+                         alpha, beta) -> None:
+    """Refuse a base position far from the base's own SPP (a wrong --base-position or header)."""
+    if limit_m is None:
+        return
+    spp = spp_batch(base_obs, base_epochs, eph, alpha, beta, SppConfig(), glo_eph)
+    ok = has_fix(spp.columns["status"])
+    if not ok.any():
+        return
+    d = np.linalg.norm(np.median(spp.r_e[ok], axis=0) - r_base)
+    if d > limit_m:
+        raise InputError(f"the base position is {d:.1f} m from the base's own single-point solution (median of "
+                         f"{int(ok.sum())} epochs): wrong base position? (limit rtk.base_check_m = {limit_m:g} m)",
+                         "base/position")
+
+
+def run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.ndarray],
+            base_obs: Mapping[str, np.ndarray], base_epochs: Mapping[str, np.ndarray], r_base_e: np.ndarray,
+            eph: Mapping[str, np.ndarray] | None, glo_eph: Mapping[str, np.ndarray] | None = None,
+            settings: RtkSettings | None = None, iono_alpha=None, iono_beta=None) -> RtkResult:
+    """RTK/PPK solution of every rover epoch (see the module docstring)."""
+    cfg = settings or RtkSettings()
+    warnings: list[str] = []
+    slots = FREQUENCY_SLOTS[cfg.frequencies]
+    r_base = np.asarray(r_base_e, dtype=float).reshape(3)
+    t_r = np.asarray(rover_epochs["t"], dtype=float)
+    t_b = np.asarray(base_epochs["t"], dtype=float)
+    bidx, age = _match_base(t_r, t_b, cfg.max_age_s)
+    if not np.any(bidx >= 0):
+        raise InputError(f"rover ({_span(t_r)} s GPS) and base ({_span(t_b)} s GPS) have no common epoch "
+                         f"within the age limit rtk.max_age_s = {cfg.max_age_s:g} s", "base/epochs")
+    _check_base_position(base_obs, base_epochs, eph, glo_eph, r_base, cfg.base_check_m, iono_alpha, iono_beta)
+    plan = plan_signals(rover_obs, base_obs, cfg.systems, slots)
+    warnings += plan.warnings
+    if not len(plan.sats):
+        raise InputError("rover and base observe no common satellite with a common signal of rtk.systems",
+                         "base/obs")
+    rov = build_receiver(rover_obs, rover_epochs, plan, eph, glo_eph)
+    bas = build_receiver(base_obs, base_epochs, plan, eph, glo_eph)
+    lam = plan.wavelength
+    omega = omega_of(plan)
+    zb = ddm.zero_diff(bas.sat_r, bas.cdt, omega, r_base, bas.psr, bas.phase, lam)
+    sl_r = detect_slips(t_r, rov.phase, rov.psr, rov.doppler, rov.lli, lam, cfg.slips)
+    sl_b = detect_slips(t_b, bas.phase, bas.psr, bas.doppler, bas.lli, lam, cfg.slips)
+    slip_counts = {k: sl_r.counts[k] + sl_b.counts[k] for k in sl_r.counts}
+    cum_r = np.cumsum(sl_r.slip, axis=0)
+    cum_b = np.cumsum(sl_b.slip, axis=0)
+    spp = spp_batch(rover_obs, rover_epochs, eph, iono_alpha, iono_beta, SppConfig(), glo_eph)
+    spp_ok = has_fix(spp.columns["status"])
+    n_e, n_s = len(t_r), len(plan.sats)
+    kf = RtkFilter(n_s, N_SLOTS)
+    out_r = np.full((n_e, 3), np.nan)
+    out_P = np.full((n_e, 3, 3), np.nan)
+    flt_r = np.full((n_e, 3), np.nan)
+    flt_P = np.full((n_e, 3, 3), np.nan)
+    status = np.full(n_e, 0, dtype=np.uint8)
+    ns = np.zeros(n_e, dtype=np.uint8)
+    ratio_out = np.zeros(n_e, dtype=np.float32)
+    last_seen = np.full((n_s, N_SLOTS), -np.inf)
+    prev_b, prev_e, t_prev = -1, -1, None
+    glo_fixable = plan.system != SYSTEMS["GLONASS"]
+    slot_mask = np.zeros(N_SLOTS, bool)
+    slot_mask[list(slots)] = True
+    hold_count = 0
+    n_too_old = n_no_data = 0
+    for k in range(n_e):
+        b = int(bidx[k])
+        if b < 0 or not (spp_ok[k] or kf.pos_init):
+            n_too_old += b < 0
+            n_no_data += b >= 0
+            if spp_ok[k]:
+                out_r[k], out_P[k], status[k] = spp.r_e[k], spp.cov_e[k, :3, :3], Q_SINGLE
+                ns[k] = spp.columns["n_used"][k]
+            continue
+        # --- time update ---
+        if not kf.pos_init:
+            kf.init_position(spp.r_e[k], cfg.sigma_pos0_m)
+        elif cfg.mode == "kinematic":
+            dt = t_r[k] - t_prev
+            v = spp.v_e[k] if np.all(np.isfinite(spp.v_e[k])) else None
+            kf.predict(dt, v, cfg.q_pos_m_rt_s, cfg.q_amb_cycles_rt_s)
+        else:
+            kf.predict(t_r[k] - t_prev, None, 0.0, cfg.q_amb_cycles_rt_s)
+        t_prev = t_r[k]
+        # --- usable satellites and slips ---
+        el = zb.el[b]
+        sat_ok = rov.ok_sat[k] & bas.ok_sat[b] & (el >= cfg.elevation_mask_rad)
+        code_ok = sat_ok[:, None] & np.isfinite(rov.psr[k]) & np.isfinite(bas.psr[b]) & slot_mask
+        phase_ok = code_ok & np.isfinite(rov.phase[k]) & np.isfinite(bas.phase[b])
+        slipped = np.zeros((n_s, N_SLOTS), bool)
+        slipped |= (cum_r[k] - (cum_r[prev_e] if prev_e >= 0 else 0)) > 0
+        slipped |= (cum_b[b] - (cum_b[prev_b] if prev_b >= 0 else 0)) > 0
+        slipped |= (t_r[k] - last_seen) > cfg.max_gap_s
+        prev_b, prev_e = b, k
+        idx_all = kf.amb(*np.nonzero(np.ones((n_s, N_SLOTS), bool)))
+        act = kf.active[idx_all].reshape(n_s, N_SLOTS)
+        gone = act & ((t_r[k] - last_seen) > cfg.max_gap_s) & ~phase_ok
+        if gone.any():
+            kf.drop(kf.amb(*np.nonzero(gone)))
+        # rover residuals at the prior position: the SD phase - SD code gives the new ambiguities
+        zr = ddm.zero_diff(rov.sat_r[k], rov.cdt[k], omega, kf.x[:3], rov.psr[k], rov.phase[k], lam)
+        sd_code0 = zr.code - zb.code[b]
+        sd_phase0 = zr.phase - zb.phase[b]
+        new = phase_ok & (slipped | ~act)
+        if new.any():
+            s_i, f_i = np.nonzero(new)
+            kf.reset_amb(kf.amb(s_i, f_i), (sd_phase0[s_i, f_i] - sd_code0[s_i, f_i]) / lam[s_i, f_i],
+                         cfg.sigma_amb0_cycles)
+        last_seen[phase_ok] = t_r[k]
+        var_sd = 2.0 * ddm.sd_variance(el, cfg.sigma_phase_m, cfg.sigma_phase_el_m)
+        refs_p = ddm.pick_references(plan.system, el, phase_ok, slots)
+        refs_c = ddm.pick_references(plan.system, el, code_ok, slots)
+        amb_used = np.flatnonzero(phase_ok.ravel())
+        idx = np.concatenate((np.arange(3), 3 + amb_used))
+        col = np.full(n_s * N_SLOTS, -1)
+        col[amb_used] = 3 + np.arange(len(amb_used))
+        em = _EpochModel(rov.sat_r[k], rov.cdt[k], omega, rov.psr[k], rov.phase[k], lam, zb.code[b], zb.phase[b],
+                         plan.system, var_sd, code_ok, phase_ok, refs_p, refs_c, cfg.code_phase_ratio, col)
+        v0, H0, R0, dd0 = em.residuals(kf.x[idx])
+        if not len(v0):
+            n_no_data += 1
+            if spp_ok[k]:
+                out_r[k], out_P[k], status[k] = spp.r_e[k], spp.cov_e[k, :3, :3], Q_SINGLE
+            continue
+        # innovation gate: a phase DD far outside its prior σ is a slip the tests missed
+        S0 = H0 @ kf.P[np.ix_(idx, idx)] @ H0.T + R0
+        bad = np.abs(v0) > cfg.reject_sigma * np.sqrt(np.diag(S0))
+        if bad.any():
+            for m in np.flatnonzero(bad & dd0.phase):
+                s_m, f_m = int(dd0.sat[m]), int(dd0.slot[m])
+                kf.reset_amb(kf.amb(s_m, f_m), (sd_phase0[s_m, f_m] - sd_code0[s_m, f_m]) / lam[s_m, f_m],
+                             cfg.sigma_amb0_cycles)
+            slip_counts["innovation"] = slip_counts.get("innovation", 0) + int((bad & dd0.phase).sum())
+        kf.update(idx, em.model)
+        xs, Ps = kf.x[idx].copy(), kf.P[np.ix_(idx, idx)].copy()
+        flt_r[k], flt_P[k] = xs[:3], Ps[:3, :3]
+        n_phase = int(dd0.phase.sum())
+        ns[k] = len(np.unique(np.concatenate((dd0.sat, dd0.ref))))
+        if n_phase == 0:
+            out_r[k], out_P[k], status[k] = xs[:3], Ps[:3, :3], Q_DGPS
+            continue
+        # --- ambiguity resolution ---
+        s_c, f_c = np.divmod(amb_used, N_SLOTS)
+        fixable = glo_fixable[s_c] & ~rov.half[k][s_c, f_c] & ~bas.half[b][s_c, f_c]
+        cand_cols = np.flatnonzero(fixable) + 3
+        groups = plan.system[s_c[fixable]] * N_SLOTS + f_c[fixable]
+
+        out = resolve(xs, Ps, cand_cols, groups, el[s_c[fixable]], em.normalised_phase_residuals, cfg.ar)
+        ratio_out[k] = out.ratio if np.isfinite(out.ratio) else 999.0
+        if out.fix is None:
+            out_r[k], out_P[k], status[k] = xs[:3], Ps[:3, :3], Q_FLOAT
+            hold_count = 0
+            continue
+        out_r[k], out_P[k], status[k] = out.fix.r_e, out.fix.P_r, Q_FIX
+        hold_count += 1
+        if cfg.fix_and_hold:
+            kf.update(idx, _HoldModel(out.fix.T, out.fix.a_int, cfg.hold_sigma_cycles).residuals, n_iter=1)
+    counts = {"epochs": n_e, "fixed": int((status == Q_FIX).sum()), "float": int((status == Q_FLOAT).sum()),
+              "dgps": int((status == Q_DGPS).sum()), "single": int((status == Q_SINGLE).sum()),
+              "none": int((status == 0).sum()), "base_too_old": int(n_too_old)}
+    if n_too_old:
+        warnings.append(f"{n_too_old} rover epochs without base observations within rtk.max_age_s = "
+                        f"{cfg.max_age_s:g} s: single-point positions (status 5) or none")
+    cols = _columns(t_r, out_r, out_P, status, ns, ratio_out, np.where(bidx >= 0, age, np.nan))
+    return RtkResult(cols, out_r, flt_r, flt_P, out_P, slip_counts, warnings, counts)
+
+
+@dataclass
+class _EpochModel:
+    """The DD measurement model of one epoch on the state subset [r_e, active ambiguities]."""
+
+    sat_r: np.ndarray
+    cdt: np.ndarray
+    omega: np.ndarray
+    psr: np.ndarray
+    phase: np.ndarray
+    lam: np.ndarray
+    base_code: np.ndarray
+    base_phase: np.ndarray
+    system: np.ndarray
+    var_sd: np.ndarray
+    code_ok: np.ndarray
+    phase_ok: np.ndarray
+    refs_phase: dict
+    refs_code: dict
+    code_ratio: float
+    col: np.ndarray  # state-subset column of ambiguity s * N_SLOTS + f (−1: not in the subset)
+
+    def residuals(self, xs: np.ndarray, with_code: bool = True):
+        """(z − h(xs), H, R, DdSet) at the subset state xs (eq. in ``dd``)."""
+        z = ddm.zero_diff(self.sat_r, self.cdt, self.omega, xs[:3], self.psr, self.phase, self.lam)
+        dd = ddm.build_dd(self.system, z.code - self.base_code, z.phase - self.base_phase, self.var_sd,
+                          self.code_ok, self.phase_ok, self.refs_phase, self.refs_code if with_code else {},
+                          self.code_ratio)
+        H = np.zeros((len(dd.z), len(xs)))
+        H[:, :3] = -(z.los[dd.sat] - z.los[dd.ref])
+        m = np.flatnonzero(dd.phase)
+        ci = self.col[dd.sat[m] * N_SLOTS + dd.slot[m]]
+        cj = self.col[dd.ref[m] * N_SLOTS + dd.slot[m]]
+        li, lj = self.lam[dd.sat[m], dd.slot[m]], self.lam[dd.ref[m], dd.slot[m]]
+        H[m, ci] = li
+        H[m, cj] = -lj
+        pred = np.zeros(len(dd.z))
+        pred[m] = li * xs[ci] - lj * xs[cj]
+        return dd.z - pred, H, dd.R, dd
+
+    def model(self, xs: np.ndarray):
+        """(z − h(xs), H, R) for the filter update."""
+        return self.residuals(xs)[:3]
+
+    def normalised_phase_residuals(self, xs: np.ndarray) -> np.ndarray:
+        """DD phase residuals over their σ at a (fixed) state: the wrong-fix guard."""
+        v, _, R, _ = self.residuals(xs, with_code=False)
+        return v / np.sqrt(np.diag(R))
+
+
+@dataclass
+class _HoldModel:
+    """Fix-and-hold pseudo-measurements T x = ǎ (cycles) of σ ``sigma``."""
+
+    T: np.ndarray
+    a_int: np.ndarray
+    sigma: float
+
+    def residuals(self, xs: np.ndarray):
+        return self.a_int - self.T @ xs, self.T, np.eye(len(self.a_int)) * self.sigma**2
+
+
+def _columns(t, r_e, P_e, status, ns, ratio, age) -> dict[str, np.ndarray]:
+    have = np.all(np.isfinite(r_e), axis=1)
+    lat, lon, h = (np.full(len(t), np.nan) for _ in range(3))
+    if have.any():
+        lat[have], lon[have], h[have] = earth.ecef_to_geodetic(r_e[have])
+    C = earth.C_e_l(np.nan_to_num(lat), np.nan_to_num(lon))
+    P_enu = C @ np.nan_to_num(P_e, nan=0.0) @ np.swapaxes(C, -1, -2)
+    sig = np.sqrt(np.maximum(np.diagonal(P_enu, axis1=1, axis2=2), 0.0))
+    sig[~have] = np.nan
+    return {"t": t, "lat": lat, "lon": lon, "h": h, "status": status.astype(np.uint8), "ns": ns.astype(np.uint8),
+            "ratio": ratio.astype(np.float32), "sigma_enu": sig.astype(np.float32),
+            "age_s": age.astype(np.float32)}

@@ -1,0 +1,121 @@
+"""Integer ambiguity resolution on the float RTK state: DD ambiguities, LAMBDA, validation.
+
+1. DD ambiguities a = T N: in each (system, slot) the highest candidate is the pivot and every
+   other candidate gives N_i − N_pivot (integer for CDMA signals; GLONASS is never fixed).
+2. ILS by LAMBDA (``lambda_ils``), accepted when the ratio test s₂/s₁ ≥ ``ratio_threshold``
+   (Euler & Schaffrin 1991), the bootstrapped success rate of the decorrelated ambiguities is at
+   least ``min_success_rate`` (Teunissen 1998), and the wrong-fix guard passes: the ambiguity
+   residual s₁ = (â − ǎ)ᵀQ⁻¹(â − ǎ) is within the χ² bound of n dof at ``guard_p`` (the jump
+   of the fix from its own float solution, in the float's own metric), and every fixed DD phase
+   residual is within ``guard_sigma`` σ.
+3. Partial AR: when the full set fails, the lowest-elevation ambiguity is dropped and the rest
+   tried again, down to ``min_ambiguities``.
+4. Fixed baseline: r̆ = r̂ − Q_râ Q_â⁻¹ (â − ǎ),  Q_r̆ = Q_r̂ − Q_râ Q_â⁻¹ Q_âr (Teunissen 1995 eq. 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from insgnss_cli.chi2 import chi2_isf
+from insgnss_cli.gnss.rtk.lambda_ils import bootstrap_success_rate, lambda_ils
+
+
+@dataclass(frozen=True)
+class ArSettings:
+    ratio_threshold: float = 3.0
+    min_success_rate: float = 0.999
+    min_ambiguities: int = 4
+    partial: bool = True
+    max_drops: int = 8
+    guard_p: float = 1e-4
+    guard_sigma: float = 4.0
+
+
+@dataclass
+class Fix:
+    r_e: np.ndarray
+    P_r: np.ndarray
+    T: np.ndarray  # (n, n_state_sub) DD ambiguity rows on the state subset
+    a_int: np.ndarray
+    ratio: float
+    success_rate: float
+    n: int
+
+
+@dataclass
+class ArOutcome:
+    fix: Fix | None
+    ratio: float  # of the last set tried (0 when none)
+    refused: str  # why the last attempt failed ('' when fixed)
+
+
+def dd_transform(cand: np.ndarray, groups: np.ndarray, el: np.ndarray) -> np.ndarray | None:
+    """Rows N_i − N_pivot per group (pivot: highest); ``cand`` state columns, (K,) group ids."""
+    rows = []
+    for g in np.unique(groups):
+        k = np.flatnonzero(groups == g)
+        if len(k) < 2:
+            continue
+        piv = k[np.argmax(el[k])]
+        for i in k:
+            if i != piv:
+                r = np.zeros(len(cand))
+                r[i], r[piv] = 1.0, -1.0
+                rows.append(r)
+    return np.array(rows) if rows else None
+
+
+def resolve(x: np.ndarray, P: np.ndarray, cand: np.ndarray, groups: np.ndarray, el: np.ndarray,
+            fixed_residuals, cfg: ArSettings) -> ArOutcome:
+    """Try the full set of candidate ambiguities (columns ``cand`` of the state subset x, P;
+    position = columns 0..2), then partial sets. ``fixed_residuals(x_fixed)`` returns the
+    normalised DD phase residuals at a fixed state (the guard)."""
+    keep = np.ones(len(cand), bool)
+    order = np.argsort(el)  # lowest first: the drop order of partial AR
+    last_ratio, why = 0.0, "fewer ambiguities than rtk.min_fix_ambiguities"
+    for n_drop in range(cfg.max_drops + 1 if cfg.partial else 1):
+        if n_drop:
+            live = order[keep[order]]
+            if not len(live):
+                break
+            keep[live[0]] = False
+        c = cand[keep]
+        T_c = dd_transform(c, groups[keep], el[keep])
+        if T_c is None or len(T_c) < cfg.min_ambiguities:
+            break
+        T = np.zeros((len(T_c), len(x)))
+        T[:, c] = T_c
+        a = T @ x
+        Qa = T @ P @ T.T
+        Qra = P[:3] @ T.T
+        try:
+            res = lambda_ils(a, Qa, 2)
+        except (np.linalg.LinAlgError, RuntimeError):
+            why = "ambiguity covariance not positive definite"
+            continue
+        ratio = res.ratio
+        last_ratio = ratio
+        ps = bootstrap_success_rate(res.D)
+        if not ratio >= cfg.ratio_threshold:
+            why = f"ratio {ratio:.2f} below the threshold"
+            continue
+        if ps < cfg.min_success_rate:
+            why = f"success rate {ps:.4f} below the bound"
+            continue
+        if res.sqnorm[0] > chi2_isf(cfg.guard_p, len(a)):
+            why = f"fix {res.sqnorm[0]:.1f} (χ², {len(a)} dof) from its float solution"
+            continue
+        a_int = res.candidates[0]
+        d = np.linalg.solve(Qa, a - a_int)
+        r_fix = x[:3] - Qra @ d
+        P_fix = P[:3, :3] - Qra @ np.linalg.solve(Qa, Qra.T)
+        x_fix = x - P @ T.T @ d
+        w = fixed_residuals(x_fix)
+        if len(w) and np.max(np.abs(w)) > cfg.guard_sigma:
+            why = f"fixed phase residual {np.max(np.abs(w)):.1f} σ"
+            continue
+        return ArOutcome(Fix(r_fix, 0.5 * (P_fix + P_fix.T), T, a_int, ratio, ps, len(a)), ratio, "")
+    return ArOutcome(None, last_ratio, why)
