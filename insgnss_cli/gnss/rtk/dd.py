@@ -8,7 +8,7 @@ Single difference rover − base (receiver clock of the base cancels in the next
 difference satellite i − reference j of the same system and slot (both clocks cancel):
     DD y_L = −(e_i − e_j)·δr + λ_i N_i − λ_j N_j,      DD y_P = −(e_i − e_j)·δr
 with N the single-differenced ambiguities (cycles) and e the rover's unit lines of sight.
-Variances (RTKLIB's model, manual §E.7): σ² = a² + b²/sin²(el) per receiver for the phase,
+Variances (RTKLIB's model, manual §E.7): σ² = a² + b²/sin²(el) + (c·baseline/10 km)² per receiver for the phase,
 (code_ratio)² times that for the code; a DD group sharing a reference has covariance
 diag(σ²_SD,i) + σ²_SD,j (the common reference term).
 """
@@ -53,22 +53,33 @@ def zero_diff(sat_r: np.ndarray, cdt: np.ndarray, omega: np.ndarray, r_rx: np.nd
     return ZeroDiff(psr - model[..., None], wavelength_m * phase_cycles - model[..., None], los, el)
 
 
-def sd_variance(el: np.ndarray, a_m: float, b_m: float) -> np.ndarray:
-    """σ² of one receiver's phase (m²), a + b/sin(el) model; both receivers: twice this."""
+def sd_variance(el: np.ndarray, a_m: float, b_m: float, c_m: float = 0.0) -> np.ndarray:
+    """σ² of one receiver's phase (m²): a² + b²/sin²(el) + c², c the baseline-length term (the
+    residual ionosphere and troposphere, RTKLIB's errphasebl × baseline / 10 km); both receivers:
+    twice this."""
     s = np.maximum(np.sin(el), 0.05)
-    return a_m**2 + (b_m / s) ** 2
+    return a_m**2 + (b_m / s) ** 2 + c_m**2
 
 
 @dataclass
 class DdSet:
-    """Double differences of one epoch: rows (i, j, slot, is_phase)."""
+    """The double differences of one epoch: rows (i, j, slot, is_phase) and their covariance."""
 
     sat: np.ndarray  # (M,) satellite index i
     ref: np.ndarray  # (M,) reference satellite j
     slot: np.ndarray  # (M,)
     phase: np.ndarray  # (M,) bool
-    z: np.ndarray  # (M,) DD residual at the linearisation point, m
-    R: np.ndarray  # (M, M)
+    R: np.ndarray  # (M, M) m²
+
+    def values(self, sd_code: np.ndarray, sd_phase: np.ndarray) -> np.ndarray:
+        """DD of single-differenced residuals (S, F): phase rows from sd_phase, code rows from sd_code."""
+        sd = np.where(self.phase, sd_phase[self.sat, self.slot], sd_code[self.sat, self.slot])
+        sd_ref = np.where(self.phase, sd_phase[self.ref, self.slot], sd_code[self.ref, self.slot])
+        return sd - sd_ref
+
+    def only_phase(self) -> DdSet:
+        k = np.flatnonzero(self.phase)
+        return DdSet(self.sat[k], self.ref[k], self.slot[k], self.phase[k], self.R[np.ix_(k, k)])
 
 
 def pick_references(system: np.ndarray, el: np.ndarray, usable: np.ndarray, slots: tuple[int, ...]
@@ -83,13 +94,12 @@ def pick_references(system: np.ndarray, el: np.ndarray, usable: np.ndarray, slot
     return refs
 
 
-def build_dd(system: np.ndarray, sd_code: np.ndarray, sd_phase: np.ndarray, var_sd: np.ndarray,
-             code_ok: np.ndarray, phase_ok: np.ndarray, refs_phase: dict, refs_code: dict,
-             code_ratio: float) -> DdSet:
+def build_dd(system: np.ndarray, var_sd: np.ndarray, code_ok: np.ndarray, phase_ok: np.ndarray, refs_phase: dict,
+             refs_code: dict, code_ratio: float) -> DdSet:
     """DD rows (phase first, then code) and their covariance; ``var_sd`` (S,) phase variance of
     the single difference (both receivers)."""
-    sats, refs, slots, kinds, zs = [], [], [], [], []
-    for is_phase, refmap, ok, sd in ((True, refs_phase, phase_ok, sd_phase), (False, refs_code, code_ok, sd_code)):
+    sats, refs, slots, kinds = [], [], [], []
+    for is_phase, refmap, ok in ((True, refs_phase, phase_ok), (False, refs_code, code_ok)):
         for (sysc, f), j in refmap.items():
             others = np.flatnonzero((system == sysc) & ok[:, f])
             others = others[others != j]
@@ -97,16 +107,16 @@ def build_dd(system: np.ndarray, sd_code: np.ndarray, sd_phase: np.ndarray, var_
             refs.append(np.full(len(others), j))
             slots.append(np.full(len(others), f))
             kinds.append(np.full(len(others), is_phase))
-            zs.append(sd[others, f] - sd[j, f])
     if not sats:
         e = np.zeros(0, dtype=np.int64)
-        return DdSet(e, e, e, np.zeros(0, bool), np.zeros(0), np.zeros((0, 0)))
+        return DdSet(e, e, e, np.zeros(0, bool), np.zeros((0, 0)))
     sat, ref, slot = (np.concatenate(v).astype(np.int64) for v in (sats, refs, slots))
     phase = np.concatenate(kinds).astype(bool)
-    z = np.concatenate(zs)
     scale = np.where(phase, 1.0, code_ratio**2)
     var_i = var_sd[sat] * scale
     var_j = var_sd[ref] * scale
-    same = (ref[:, None] == ref[None, :]) & (slot[:, None] == slot[None, :]) & (phase[:, None] == phase[None, :])
-    R = np.where(same, var_j[:, None], 0.0) + np.diag(var_i)
-    return DdSet(sat, ref, slot, phase, z, R)
+    group = (ref * 8 + slot) * 2 + phase
+    same = group[:, None] == group[None, :]
+    R = np.where(same, var_j[:, None], 0.0)
+    R[np.diag_indices_from(R)] += var_i
+    return DdSet(sat, ref, slot, phase, R)

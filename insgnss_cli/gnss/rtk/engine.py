@@ -41,6 +41,7 @@ class RtkSettings:
     max_age_s: float = 30.0
     sigma_phase_m: float = 0.003
     sigma_phase_el_m: float = 0.003
+    sigma_phase_baseline_m_per_10km: float = 0.005
     code_phase_ratio: float = 100.0
     sigma_amb0_cycles: float = 30.0
     q_amb_cycles_rt_s: float = 1e-4
@@ -99,7 +100,17 @@ def _check_base_position(base_obs, base_epochs, eph, glo_eph, r_base: np.ndarray
                          "base/position")
 
 
-def run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.ndarray],
+def run_rtk(*args, **kwargs) -> RtkResult:
+    """RTK/PPK solution of every rover epoch (:func:`_run_rtk`), with BLAS on one thread: the
+    matrices are small (≤ ~100 rows), where a multi-threaded BLAS spends more on waking its threads
+    than on the products (5× slower on the 2-core test machine)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        return _run_rtk(*args, **kwargs)
+
+
+def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.ndarray],
             base_obs: Mapping[str, np.ndarray], base_epochs: Mapping[str, np.ndarray], r_base_e: np.ndarray,
             eph: Mapping[str, np.ndarray] | None, glo_eph: Mapping[str, np.ndarray] | None = None,
             settings: RtkSettings | None = None, iono_alpha=None, iono_beta=None) -> RtkResult:
@@ -192,16 +203,20 @@ def run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.n
             kf.reset_amb(kf.amb(s_i, f_i), (sd_phase0[s_i, f_i] - sd_code0[s_i, f_i]) / lam[s_i, f_i],
                          cfg.sigma_amb0_cycles)
         last_seen[phase_ok] = t_r[k]
-        var_sd = 2.0 * ddm.sd_variance(el, cfg.sigma_phase_m, cfg.sigma_phase_el_m)
+        baseline_m = float(np.linalg.norm(kf.x[:3] - r_base))
+        var_sd = 2.0 * ddm.sd_variance(el, cfg.sigma_phase_m, cfg.sigma_phase_el_m,
+                                       cfg.sigma_phase_baseline_m_per_10km * baseline_m / 1e4)
         refs_p = ddm.pick_references(plan.system, el, phase_ok, slots)
         refs_c = ddm.pick_references(plan.system, el, code_ok, slots)
         amb_used = np.flatnonzero(phase_ok.ravel())
         idx = np.concatenate((np.arange(3), 3 + amb_used))
         col = np.full(n_s * N_SLOTS, -1)
         col[amb_used] = 3 + np.arange(len(amb_used))
+        dd = ddm.build_dd(plan.system, var_sd, code_ok, phase_ok, refs_p, refs_c, cfg.code_phase_ratio)
         em = _EpochModel(rov.sat_r[k], rov.cdt[k], omega, rov.psr[k], rov.phase[k], lam, zb.code[b], zb.phase[b],
-                         plan.system, var_sd, code_ok, phase_ok, refs_p, refs_c, cfg.code_phase_ratio, col)
-        v0, H0, R0, dd0 = em.residuals(kf.x[idx])
+                         dd, col)
+        v0, H0, R0 = em.residuals(kf.x[idx])
+        dd0 = dd
         if not len(v0):
             n_no_data += 1
             if spp_ok[k]:
@@ -216,7 +231,7 @@ def run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.n
                 kf.reset_amb(kf.amb(s_m, f_m), (sd_phase0[s_m, f_m] - sd_code0[s_m, f_m]) / lam[s_m, f_m],
                              cfg.sigma_amb0_cycles)
             slip_counts["innovation"] = slip_counts.get("innovation", 0) + int((bad & dd0.phase).sum())
-        kf.update(idx, em.model)
+        kf.update(idx, em.residuals)
         xs, Ps = kf.x[idx].copy(), kf.P[np.ix_(idx, idx)].copy()
         flt_r[k], flt_P[k] = xs[:3], Ps[:3, :3]
         n_phase = int(dd0.phase.sum())
@@ -262,22 +277,20 @@ class _EpochModel:
     lam: np.ndarray
     base_code: np.ndarray
     base_phase: np.ndarray
-    system: np.ndarray
-    var_sd: np.ndarray
-    code_ok: np.ndarray
-    phase_ok: np.ndarray
-    refs_phase: dict
-    refs_code: dict
-    code_ratio: float
+    dd: ddm.DdSet
     col: np.ndarray  # state-subset column of ambiguity s * N_SLOTS + f (−1: not in the subset)
+    _last: tuple | None = None  # (key, (v, H, R)) of the last linearisation
+    _xs: np.ndarray | None = None  # its state
 
-    def residuals(self, xs: np.ndarray, with_code: bool = True):
-        """(z − h(xs), H, R, DdSet) at the subset state xs (eq. in ``dd``)."""
+    def residuals(self, xs: np.ndarray):
+        """(z − h(xs), H, R) at the subset state xs (eq. in ``dd``); the last one is kept."""
+        key = xs.tobytes()
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        dd = self.dd
         z = ddm.zero_diff(self.sat_r, self.cdt, self.omega, xs[:3], self.psr, self.phase, self.lam)
-        dd = ddm.build_dd(self.system, z.code - self.base_code, z.phase - self.base_phase, self.var_sd,
-                          self.code_ok, self.phase_ok, self.refs_phase, self.refs_code if with_code else {},
-                          self.code_ratio)
-        H = np.zeros((len(dd.z), len(xs)))
+        v = dd.values(z.code - self.base_code, z.phase - self.base_phase)
+        H = np.zeros((len(v), len(xs)))
         H[:, :3] = -(z.los[dd.sat] - z.los[dd.ref])
         m = np.flatnonzero(dd.phase)
         ci = self.col[dd.sat[m] * N_SLOTS + dd.slot[m]]
@@ -285,18 +298,19 @@ class _EpochModel:
         li, lj = self.lam[dd.sat[m], dd.slot[m]], self.lam[dd.ref[m], dd.slot[m]]
         H[m, ci] = li
         H[m, cj] = -lj
-        pred = np.zeros(len(dd.z))
-        pred[m] = li * xs[ci] - lj * xs[cj]
-        return dd.z - pred, H, dd.R, dd
+        v[m] -= li * xs[ci] - lj * xs[cj]
+        out = (v, H, dd.R)
+        self._last = (key, out)
+        self._xs = xs.copy()
+        return out
 
-    def model(self, xs: np.ndarray):
-        """(z − h(xs), H, R) for the filter update."""
-        return self.residuals(xs)[:3]
-
-    def normalised_phase_residuals(self, xs: np.ndarray) -> np.ndarray:
-        """DD phase residuals over their σ at a (fixed) state: the wrong-fix guard."""
-        v, _, R, _ = self.residuals(xs, with_code=False)
-        return v / np.sqrt(np.diag(R))
+    def normalised_phase_residuals(self, x_fix: np.ndarray) -> np.ndarray:
+        """DD phase residuals over their σ at a (fixed) state, from the last linearisation (the
+        model is linear to < 1e-7 m over a fix's step): the wrong-fix guard."""
+        v, H, R = self._last[1]
+        m = self.dd.phase
+        w = v[m] - H[m] @ (x_fix - self._xs)
+        return w / np.sqrt(np.diag(R)[m])
 
 
 @dataclass

@@ -4,8 +4,8 @@ State x = [r_e (m), N_(s,f) (cycles) for every satellite s and slot f of the run
 that is not *active* has no row in the update. Time update: static — nothing; kinematic — the
 position moves by the Doppler velocity of the SPP times Δt (when known) with a random walk of
 ``q_pos_m_rt_s`` (σ² += q²Δt per axis); active ambiguities get a random walk of ``q_amb``.
-Measurement update: iterated EKF (Bell & Cathey 1993) on the DD residuals, Joseph form
-(docs/conventions.md); the linearisation point moves to the update, the design is rebuilt there.
+Measurement update: iterated EKF (Bell & Cathey 1993) on the DD residuals, relinearised while the
+step exceeds 1 m, Joseph form (docs/conventions.md).
 """
 
 from __future__ import annotations
@@ -13,6 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 POS = slice(0, 3)
+# A position step below this leaves the DD model linear to < 1e-7 m (second-order term |δr|²/ρ with
+# ρ ≈ 2·10⁷ m), so the design is rebuilt only after larger steps (the first epochs).
+RELINEARIZE_M = 1.0
 
 
 class RtkFilter:
@@ -73,7 +76,7 @@ class RtkFilter:
             xn = x0 + K @ (v - H @ (x0 - xi))
             step = np.max(np.abs(xn[:3] - xi[:3]))
             xi = xn
-            if step < 1e-4:
+            if step < RELINEARIZE_M:
                 break
         ikh = np.eye(len(idx)) - K @ H
         Pn = ikh @ P0 @ ikh.T + K @ R @ K.T

@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -45,51 +46,71 @@ class IlsResult:
         return float(self.sqnorm[1] / self.sqnorm[0]) if self.sqnorm[0] > 0 else math.inf
 
 
-def ltdl(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Q = Lᵀ diag(D) L with L unit lower triangular (de Jonge & Tiberius 1996 §3.3)."""
-    A = np.array(Q, dtype=float)
-    n = len(A)
-    L = np.zeros((n, n))
-    D = np.zeros(n)
+@njit(cache=True)
+def _round(x: float) -> float:
+    return math.floor(x + 0.5)
+
+
+@njit(cache=True)
+def _ltdl(Q: np.ndarray, L: np.ndarray, D: np.ndarray) -> bool:
+    """Q = Lᵀ diag(D) L with L unit lower triangular (de Jonge & Tiberius 1996 §3.3); False when
+    Q is not positive definite."""
+    A = Q.copy()
+    n = A.shape[0]
     for i in range(n - 1, -1, -1):
         D[i] = A[i, i]
         if not D[i] > 0.0:
-            raise np.linalg.LinAlgError("ambiguity covariance not positive definite")
-        L[i, : i + 1] = A[i, : i + 1] / math.sqrt(D[i])
-        A[:i, :i] -= np.outer(L[i, :i], L[i, :i])
-        L[i, : i + 1] /= L[i, i]
-    return L, D
+            return False
+        sd = math.sqrt(D[i])
+        for c in range(i + 1):
+            L[i, c] = A[i, c] / sd
+        for j in range(i):
+            for c in range(j + 1):
+                A[j, c] -= L[i, c] * L[i, j]
+        lii = L[i, i]
+        for c in range(i + 1):
+            L[i, c] /= lii
+    return True
 
 
+@njit(cache=True)
 def _gauss(L: np.ndarray, Z: np.ndarray, i: int, j: int) -> None:
     """Integer Gauss transformation making |L[i, j]| ≤ ½ (column j minus μ × column i)."""
-    mu = round(L[i, j])
-    if mu != 0:
-        L[i:, j] -= mu * L[i:, i]
-        Z[:, j] -= mu * Z[:, i]
+    mu = _round(L[i, j])
+    if mu != 0.0:
+        n = L.shape[0]
+        for k in range(i, n):
+            L[k, j] -= mu * L[k, i]
+        for k in range(n):
+            Z[k, j] -= mu * Z[k, i]
 
 
+@njit(cache=True)
 def _permute(L: np.ndarray, D: np.ndarray, j: int, delta: float, Z: np.ndarray) -> None:
     """Swap components j and j+1 and update L, D (de Jonge & Tiberius 1996 eq. 3.19–3.21)."""
+    n = L.shape[0]
     eta = D[j] / delta
     lam = D[j + 1] * L[j + 1, j] / delta
     D[j] = eta * D[j + 1]
     D[j + 1] = delta
-    a0 = L[j, :j].copy()
-    a1 = L[j + 1, :j].copy()
-    L[j, :j] = -L[j + 1, j] * a0 + a1
-    L[j + 1, :j] = eta * a0 + lam * a1
+    for k in range(j):
+        a0 = L[j, k]
+        a1 = L[j + 1, k]
+        L[j, k] = -L[j + 1, j] * a0 + a1
+        L[j + 1, k] = eta * a0 + lam * a1
     L[j + 1, j] = lam
-    L[j + 2 :, [j, j + 1]] = L[j + 2 :, [j + 1, j]]
-    Z[:, [j, j + 1]] = Z[:, [j + 1, j]]
+    for k in range(j + 2, n):
+        L[k, j], L[k, j + 1] = L[k, j + 1], L[k, j]
+    for k in range(n):
+        Z[k, j], Z[k, j + 1] = Z[k, j + 1], Z[k, j]
 
 
-def decorrelate(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Z, L, D with Zᵀ Q Z = Lᵀ diag(D) L reduced (MLAMBDA reduction, Chang et al. 2005 Alg. 2.1)."""
-    L, D = ltdl(Q)
-    n = len(D)
-    Z = np.eye(n)
-    j, k = n - 2, n - 2
+@njit(cache=True)
+def _reduce(L: np.ndarray, D: np.ndarray, Z: np.ndarray) -> None:
+    """Decorrelation in place (MLAMBDA reduction, Chang et al. 2005 Alg. 2.1)."""
+    n = D.shape[0]
+    j = n - 2
+    k = n - 2
     while j >= 0:
         if j <= k:
             for i in range(j + 1, n):
@@ -101,16 +122,30 @@ def decorrelate(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             j = n - 2
         else:
             j -= 1
+
+
+def ltdl(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Q = Lᵀ diag(D) L with L unit lower triangular (de Jonge & Tiberius 1996 §3.3)."""
+    Q = np.ascontiguousarray(Q, dtype=float)
+    L, D = np.zeros(Q.shape), np.zeros(len(Q))
+    if not _ltdl(Q, L, D):
+        raise np.linalg.LinAlgError("ambiguity covariance not positive definite")
+    return L, D
+
+
+def decorrelate(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Z, L, D with Zᵀ Q Z = Lᵀ diag(D) L reduced (MLAMBDA reduction, Chang et al. 2005 Alg. 2.1)."""
+    L, D = ltdl(Q)
+    Z = np.eye(len(D))
+    _reduce(L, D, Z)
     return Z, L, D
 
 
-def search(L: np.ndarray, D: np.ndarray, zs: np.ndarray, m: int = 2, max_loop: int = 100000
-           ) -> tuple[np.ndarray, np.ndarray]:
-    """The m integer vectors nearest zs in the metric (Lᵀ D L)⁻¹, best first (Chang et al. 2005
-    Alg. 3.1, shrinking ellipsoid). Returns (candidates (m, n), squared norms (m,))."""
-    n = len(D)
+@njit(cache=True)
+def _search(L: np.ndarray, D: np.ndarray, zs: np.ndarray, m: int, max_loop: int):
+    n = D.shape[0]
     nn, imax = 0, 0
-    chi2 = math.inf
+    chi2 = np.inf
     S = np.zeros((n, n))
     dist = np.zeros(n)
     zb = np.zeros(n)
@@ -120,21 +155,23 @@ def search(L: np.ndarray, D: np.ndarray, zs: np.ndarray, m: int = 2, max_loop: i
     s = np.zeros(m)
     k = n - 1
     zb[k] = zs[k]
-    z[k] = round(zb[k])
+    z[k] = _round(zb[k])
     y = zb[k] - z[k]
     step[k] = 1.0 if y > 0 else -1.0
+    done = False
     for _ in range(max_loop):
         newdist = dist[k] + y * y / D[k]
         if newdist < chi2:
-            if k != 0:
+            if k != 0:  # down one level: the conditional estimate of component k − 1
                 k -= 1
                 dist[k] = newdist
-                S[k, :k + 1] = S[k + 1, :k + 1] + (z[k + 1] - zb[k + 1]) * L[k + 1, :k + 1]
+                for i in range(k + 1):
+                    S[k, i] = S[k + 1, i] + (z[k + 1] - zb[k + 1]) * L[k + 1, i]
                 zb[k] = zs[k] + S[k, k]
-                z[k] = round(zb[k])
+                z[k] = _round(zb[k])
                 y = zb[k] - z[k]
                 step[k] = 1.0 if y > 0 else -1.0
-            else:
+            else:  # a candidate: keep the m best, shrink the ellipsoid to the worst kept
                 if nn < m:
                     if nn == 0 or newdist > s[imax]:
                         imax = nn
@@ -147,19 +184,29 @@ def search(L: np.ndarray, D: np.ndarray, zs: np.ndarray, m: int = 2, max_loop: i
                         s[imax] = newdist
                         imax = int(np.argmax(s))
                     chi2 = s[imax]
-                z[0] += step[0]
+                z[0] += step[0]  # next integer of the first component, zig-zag
                 y = zb[0] - z[0]
                 step[0] = -step[0] - (1.0 if step[0] > 0 else -1.0)
         else:
             if k == n - 1:
+                done = True
                 break
-            k += 1
+            k += 1  # up one level: next integer there
             z[k] += step[k]
             y = zb[k] - z[k]
             step[k] = -step[k] - (1.0 if step[k] > 0 else -1.0)
-    else:
+    return zn[:nn], s[:nn], done
+
+
+def search(L: np.ndarray, D: np.ndarray, zs: np.ndarray, m: int = 2, max_loop: int = 100000
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """The m integer vectors nearest zs in the metric (Lᵀ D L)⁻¹, best first (Chang et al. 2005
+    Alg. 3.1, shrinking ellipsoid). Returns (candidates (m, n), squared norms (m,))."""
+    zn, s, done = _search(np.ascontiguousarray(L), np.ascontiguousarray(D), np.ascontiguousarray(zs, dtype=float),
+                          m, max_loop)
+    if not done:
         raise RuntimeError("LAMBDA search did not finish")
-    order = np.argsort(s[:nn], kind="stable")
+    order = np.argsort(s, kind="stable")
     return zn[order], s[order]
 
 

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -50,6 +51,11 @@ class ArOutcome:
     fix: Fix | None
     ratio: float  # of the last set tried (0 when none)
     refused: str  # why the last attempt failed ('' when fixed)
+
+
+@lru_cache(maxsize=256)
+def _chi2_bound(p: float, dof: int) -> float:
+    return float(chi2_isf(p, dof))
 
 
 def dd_transform(cand: np.ndarray, groups: np.ndarray, el: np.ndarray) -> np.ndarray | None:
@@ -105,7 +111,7 @@ def resolve(x: np.ndarray, P: np.ndarray, cand: np.ndarray, groups: np.ndarray, 
         if ps < cfg.min_success_rate:
             why = f"success rate {ps:.4f} below the bound"
             continue
-        if res.sqnorm[0] > chi2_isf(cfg.guard_p, len(a)):
+        if res.sqnorm[0] > _chi2_bound(cfg.guard_p, len(a)):
             why = f"fix {res.sqnorm[0]:.1f} (χ², {len(a)} dof) from its float solution"
             continue
         a_int = res.candidates[0]
