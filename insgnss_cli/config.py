@@ -359,6 +359,9 @@ class RtkCfg(_Strict):
         "Phase σ per receiver, constant part a of σ² = a² + b²/sin²(el), m. Example: 0.003"))
     sigma_phase_el_m: float = Field(0.003, ge=0, description=(
         "Phase σ per receiver, elevation part b of σ² = a² + b²/sin²(el), m. Example: 0.003"))
+    sigma_phase_baseline_m_per_10km: float = Field(0.005, ge=0, description=(
+        "Phase σ per receiver growing with the baseline (residual ionosphere and troposphere), m per 10 km, added "
+        "in quadrature (RTKLIB stats-errphasebl). Example: 0.005"))
     code_phase_ratio: float = Field(100.0, gt=0, description=(
         "Code σ over phase σ (RTKLIB stats-errratio). Example: 100"))
     sigma_ambiguity_init_cycles: float = Field(30.0, gt=0, description=(
@@ -419,6 +422,7 @@ class RtkCfg(_Strict):
             mode=mode or self.mode, frequencies=self.frequencies, systems=tuple(SYSTEMS[x] for x in self.systems),
             elevation_mask_rad=math.radians(self.elevation_mask_deg), max_age_s=self.max_age_s,
             sigma_phase_m=self.sigma_phase_m, sigma_phase_el_m=self.sigma_phase_el_m,
+            sigma_phase_baseline_m_per_10km=self.sigma_phase_baseline_m_per_10km,
             code_phase_ratio=self.code_phase_ratio, sigma_amb0_cycles=self.sigma_ambiguity_init_cycles,
             q_amb_cycles_rt_s=self.ambiguity_noise_cycles_rt_s, q_pos_m_rt_s=self.position_noise_m_rt_s,
             sigma_pos0_m=self.initial_position_sigma_m, reject_sigma=self.reject_sigma, max_gap_s=self.max_gap_s,

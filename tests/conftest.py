@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_DATA = (ROOT / ".." / "shared" / "data").resolve()
+# ../shared/data beside the checkout; INSGNSS_SHARED_DATA names it for a checkout elsewhere (a git worktree)
+SHARED_DATA = Path(os.environ.get("INSGNSS_SHARED_DATA", ROOT / ".." / "shared" / "data")).resolve()
 
 
 def shared_file(rel: str) -> Path:

@@ -3,6 +3,7 @@ files read with our reader, the base's observations under /base/..., its positio
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -13,15 +14,20 @@ from insgnss_cli.schema import make_group
 from insgnss_cli.store import write_trial
 
 
-def rover_base_trial(dest: Path, rover: list[Path], base: Path, r_base_e, nav: list[Path] = ()) -> Path:
-    """Write a trial: rover obs (+ nav files) as /gnss/..., base obs as /base/..., base position given."""
+def rover_base_trial(dest: Path, rover: list[Path], base: Path, r_base_e, nav: list[Path] = (),
+                     edit_base: Callable[[dict, dict], tuple[dict, dict]] | None = None) -> Path:
+    """Write a trial: rover obs (+ nav files) as /gnss/..., base obs as /base/..., base position given;
+    ``edit_base(obs, epochs) -> (obs, epochs)`` damages the base columns first (bad-input tests)."""
     groups: dict = {}
     for p in [*rover, *nav]:
         g, _ = read_rinex(p)
         groups.update(g)
     gb, _ = read_rinex(base)
-    for name in ("obs", "epochs"):
-        groups[f"base/{name}"] = replace(gb[f"gnss/{name}"], name=f"base/{name}")
+    obs, epochs = dict(gb["gnss/obs"].columns), dict(gb["gnss/epochs"].columns)
+    if edit_base is not None:
+        obs, epochs = edit_base(obs, epochs)
+    groups["base/obs"] = replace(gb["gnss/obs"], name="base/obs", columns=obs)
+    groups["base/epochs"] = replace(gb["gnss/epochs"], name="base/epochs", columns=epochs)
     groups["base/position"] = make_group("base/position", {"source": "given"},
                                          r_e=np.asarray(r_base_e, dtype=float).reshape(1, 3), sigma_m=np.zeros(1))
     write_trial(dest, groups, {}, [])
@@ -54,7 +60,12 @@ def simulated_pair(duration_s: float = 3600.0, rate_hz: float = 1.0, baseline_m:
     no LLI) added to random rover phase arcs from a random epoch on."""
     from insgnss_cli.gnss.ephemeris import nominal_gps_ephemeris
     from insgnss_cli.nav import earth
-    from insgnss_cli.simulate.constellations import beidou_ephemeris, concat_tables, galileo_ephemeris, glonass_ephemeris
+    from insgnss_cli.simulate.constellations import (
+        beidou_ephemeris,
+        concat_tables,
+        galileo_ephemeris,
+        glonass_ephemeris,
+    )
     from insgnss_cli.simulate.gnss import ErrorModel, Visibility, observations
 
     rng = np.random.default_rng(seed)
