@@ -375,9 +375,9 @@ class RtkCfg(_Strict):
         "σ per axis of the first position (the rover's SPP), m. Example: 30"))
     ratio_threshold: float = Field(3.0, ge=1, description=(
         "Ratio test: second-best over best squared norm of the LAMBDA candidates must reach this. Example: 3"))
-    min_success_rate: float = Field(0.999, ge=0, lt=1, description=(
+    min_success_rate: float = Field(0.99, ge=0, lt=1, description=(
         "Smallest bootstrapped success rate of the decorrelated ambiguities for a fix (Teunissen 1998). "
-        "Example: 0.999"))
+        "Example: 0.99"))
     min_fix_ambiguities: int = Field(4, ge=1, description=(
         "Fewest double-differenced ambiguities in a fixed set (full or partial). Example: 4"))
     partial_ar: bool = Field(True, description=(
@@ -393,6 +393,9 @@ class RtkCfg(_Strict):
         "Feed fixed ambiguities back into the float filter (σ hold_sigma_cycles). Example: true"))
     hold_sigma_cycles: float = Field(0.03, gt=0, description=(
         "σ of the fix-and-hold pseudo-measurements, cycles. Example: 0.03"))
+    fix_max_sigma_m: float = Field(0.05, gt=0, description=(
+        "A validated fix whose position σ (3D) is above this is output as float (a partial set that fixes too "
+        "little), though held, m. Example: 0.05"))
     reject_sigma: float = Field(30.0, gt=0, description=(
         "A DD phase innovation beyond this many σ of its prediction resets that ambiguity (a slip the tests "
         "missed). Example: 30"))
@@ -427,6 +430,7 @@ class RtkCfg(_Strict):
             q_amb_cycles_rt_s=self.ambiguity_noise_cycles_rt_s, q_pos_m_rt_s=self.position_noise_m_rt_s,
             sigma_pos0_m=self.initial_position_sigma_m, reject_sigma=self.reject_sigma, max_gap_s=self.max_gap_s,
             fix_and_hold=self.fix_and_hold, hold_sigma_cycles=self.hold_sigma_cycles,
+            fix_max_sigma_m=self.fix_max_sigma_m,
             ar=ArSettings(self.ratio_threshold, self.min_success_rate, self.min_fix_ambiguities, self.partial_ar,
                           self.partial_ar_max_drops, self.fix_guard_p, self.fix_guard_sigma),
             slips=SlipThresholds(self.slip_gf_m, self.slip_mw_cycles, self.slip_doppler_cycles,

@@ -73,9 +73,9 @@ def test_geonet_kinematic_east_rms_target(geonet_l1l2):
 def test_geonet_kinematic_l1_only(geonet):
     res = run_trial(Trial(geonet), rtk_config(["rtk.frequencies=l1"]), "kinematic")
     fixed = res.columns["status"] == 1
-    assert fixed.sum() >= 100  # target ≥ 110: see test_geonet_l1_only_target
+    assert fixed.sum() >= 110
     rms = np.sqrt(np.mean(_enu_mm(res.r_e[fixed], R_STATIC_0759) ** 2, axis=0))
-    assert np.all(rms <= [5.0, 8.0, 15.0]), rms
+    assert np.all(rms <= [3.5, 5.5, 11.0]), rms  # no target given for L1; L1+L2's bounds, 0.5 mm slack
     assert np.all(res.columns["status"][~fixed] == 2)
 
 

@@ -4,7 +4,9 @@ For every rover epoch: the base epoch nearest in time within ``max_age_s`` (tags
 are matched; each receiver is modelled at its own tag, see ``observations``), satellites above the
 mask with code and phase at both receivers, slips of either receiver reset their ambiguities,
 the float update on DD phase and code, then AR (``resolve``) and, with fix-and-hold, the fixed
-DD ambiguities fed back as pseudo-measurements of σ ``hold_sigma_cycles``. Without a base within
+DD ambiguities fed back as pseudo-measurements of σ ``hold_sigma_cycles``. A validated fix whose
+position σ (3D) stays above ``fix_max_sigma_m`` (a partial set that fixes too little) is output
+as float, though held. Without a base within
 the age limit the epoch takes the rover's SPP (status 5, counted); with a base but no usable phase
 DD, the code-DD solution (status 4, DGPS). Status codes are RTKLIB's Q: 1 fixed, 2 float,
 4 DGPS, 5 single.
@@ -51,6 +53,7 @@ class RtkSettings:
     max_gap_s: float = 120.0
     fix_and_hold: bool = True
     hold_sigma_cycles: float = 0.03
+    fix_max_sigma_m: float = 0.05
     ar: ArSettings = field(default_factory=ArSettings)
     slips: SlipThresholds = field(default_factory=SlipThresholds)
     base_check_m: float | None = 30.0
@@ -157,7 +160,7 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     glo_fixable = plan.system != SYSTEMS["GLONASS"]
     slot_mask = np.zeros(N_SLOTS, bool)
     slot_mask[list(slots)] = True
-    hold_count = 0
+    n_imprecise = 0
     n_too_old = n_no_data = 0
     for k in range(n_e):
         b = int(bidx[k])
@@ -249,15 +252,18 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         ratio_out[k] = out.ratio if np.isfinite(out.ratio) else 999.0
         if out.fix is None:
             out_r[k], out_P[k], status[k] = xs[:3], Ps[:3, :3], Q_FLOAT
-            hold_count = 0
             continue
-        out_r[k], out_P[k], status[k] = out.fix.r_e, out.fix.P_r, Q_FIX
-        hold_count += 1
+        # a validated (partial) fix that leaves the position imprecise is held but reported float
+        precise = np.sqrt(np.trace(out.fix.P_r)) <= cfg.fix_max_sigma_m
+        out_r[k], out_P[k] = out.fix.r_e, out.fix.P_r
+        status[k] = Q_FIX if precise else Q_FLOAT
+        n_imprecise += not precise
         if cfg.fix_and_hold:
             kf.update(idx, _HoldModel(out.fix.T, out.fix.a_int, cfg.hold_sigma_cycles).residuals, n_iter=1)
     counts = {"epochs": n_e, "fixed": int((status == Q_FIX).sum()), "float": int((status == Q_FLOAT).sum()),
               "dgps": int((status == Q_DGPS).sum()), "single": int((status == Q_SINGLE).sum()),
-              "none": int((status == 0).sum()), "base_too_old": int(n_too_old)}
+              "none": int((status == 0).sum()), "base_too_old": int(n_too_old),
+              "fixed_imprecise": int(n_imprecise)}
     if n_too_old:
         warnings.append(f"{n_too_old} rover epochs without base observations within rtk.max_age_s = "
                         f"{cfg.max_age_s:g} s: single-point positions (status 5) or none")

@@ -8,8 +8,10 @@
    residual s₁ = (â − ǎ)ᵀQ⁻¹(â − ǎ) is within the χ² bound of n dof at ``guard_p`` (the jump
    of the fix from its own float solution, in the float's own metric), and every fixed DD phase
    residual is within ``guard_sigma`` σ.
-3. Partial AR: when the full set fails, the lowest-elevation ambiguity is dropped and the rest
-   tried again, down to ``min_ambiguities``.
+3. Partial AR when the full set fails: first the largest block of decorrelated ambiguities
+   z_j.. (z = Zᵀa; the search's last components, of the smallest conditional variances) whose
+   bootstrapped success rate reaches the bound (Teunissen et al. 1999; the LAMBDA 3 toolbox's
+   PAR), then sets without the lowest-elevation satellites, down to ``min_ambiguities``.
 4. Fixed baseline: r̆ = r̂ − Q_râ Q_â⁻¹ (â − ǎ),  Q_r̆ = Q_r̂ − Q_râ Q_â⁻¹ Q_âr (Teunissen 1995 eq. 2).
 """
 
@@ -21,13 +23,13 @@ from functools import lru_cache
 import numpy as np
 
 from insgnss_cli.chi2 import chi2_isf
-from insgnss_cli.gnss.rtk.lambda_ils import bootstrap_success_rate, lambda_ils
+from insgnss_cli.gnss.rtk.lambda_ils import IlsResult, bootstrap_success_rate, lambda_ils, search
 
 
 @dataclass(frozen=True)
 class ArSettings:
     ratio_threshold: float = 3.0
-    min_success_rate: float = 0.999
+    min_success_rate: float = 0.99
     min_ambiguities: int = 4
     partial: bool = True
     max_drops: int = 8
@@ -74,11 +76,61 @@ def dd_transform(cand: np.ndarray, groups: np.ndarray, el: np.ndarray) -> np.nda
     return np.array(rows) if rows else None
 
 
+def _validate(x, P, T, res, cfg: ArSettings, fixed_residuals, ps: float) -> tuple[Fix | None, str]:
+    """Ratio, success rate and wrong-fix guard of the ILS result ``res`` of the ambiguities T x;
+    the fixed solution when they pass (Teunissen 1995 eq. 2)."""
+    a = T @ x
+    ratio = res.ratio
+    if not ratio >= cfg.ratio_threshold:
+        return None, f"ratio {ratio:.2f} below the threshold"
+    if ps < cfg.min_success_rate:
+        return None, f"success rate {ps:.4f} below the bound"
+    if res.sqnorm[0] > _chi2_bound(cfg.guard_p, len(a)):
+        return None, f"fix {res.sqnorm[0]:.1f} (χ², {len(a)} dof) from its float solution"
+    a_int = res.candidates[0]
+    Qa = T @ P @ T.T
+    Qra = P[:3] @ T.T
+    d = np.linalg.solve(Qa, a - a_int)
+    r_fix = x[:3] - Qra @ d
+    P_fix = P[:3, :3] - Qra @ np.linalg.solve(Qa, Qra.T)
+    w = fixed_residuals(x - P @ T.T @ d)
+    if len(w) and np.max(np.abs(w)) > cfg.guard_sigma:
+        return None, f"fixed phase residual {np.max(np.abs(w)):.1f} σ"
+    return Fix(r_fix, 0.5 * (P_fix + P_fix.T), T, a_int, ratio, ps, len(a)), ""
+
+
+def _success_rates(D: np.ndarray) -> np.ndarray:
+    """Bootstrapped success rate of the trailing decorrelated ambiguities j.. n−1, for each j."""
+    p = np.array([bootstrap_success_rate(D[j:j + 1]) for j in range(len(D))])
+    return np.cumprod(p[::-1])[::-1]
+
+
+def _subset_par(x, P, T, res, cfg: ArSettings, fixed_residuals) -> tuple[Fix | None, str]:
+    """Partial AR in the decorrelated space (Teunissen, de Jonge & Tiberius 1999 / LAMBDA 3 'PAR'):
+    the largest trailing block z_j.. of z = Zᵀa whose bootstrapped success rate reaches the bound
+    is searched alone (its factors are the trailing blocks of L and D) and validated like a full set."""
+    cum = _success_rates(res.D)
+    ok = np.flatnonzero(cum >= cfg.min_success_rate)
+    if not len(ok):
+        return None, "no subset reaches the success-rate bound"
+    j = int(ok[0])
+    k = len(res.D) - j
+    if j == 0 or k < cfg.min_ambiguities:
+        return None, f"{k} ambiguities reach the success-rate bound (fewer than rtk.min_fix_ambiguities)"
+    T_sub = res.Z[:, j:].T @ T  # integer combinations of the DD ambiguities
+    z = T_sub @ x
+    z0 = np.round(z)
+    cand, sq = search(res.L[j:, j:], res.D[j:], z - z0, 2)
+    sub = IlsResult(cand + z0, sq, np.eye(k), res.L[j:, j:], res.D[j:])
+    return _validate(x, P, T_sub, sub, cfg, fixed_residuals, float(cum[j]))
+
+
 def resolve(x: np.ndarray, P: np.ndarray, cand: np.ndarray, groups: np.ndarray, el: np.ndarray,
             fixed_residuals, cfg: ArSettings) -> ArOutcome:
     """Try the full set of candidate ambiguities (columns ``cand`` of the state subset x, P;
-    position = columns 0..2), then partial sets. ``fixed_residuals(x_fixed)`` returns the
-    normalised DD phase residuals at a fixed state (the guard)."""
+    position = columns 0..2); then, with partial AR, the decorrelated subset that reaches the
+    success-rate bound, then sets without the lowest satellites. ``fixed_residuals(x_fixed)``
+    returns the normalised DD phase residuals at a fixed state (the guard)."""
     keep = np.ones(len(cand), bool)
     order = np.argsort(el)  # lowest first: the drop order of partial AR
     last_ratio, why = 0.0, "fewer ambiguities than rtk.min_fix_ambiguities"
@@ -94,34 +146,16 @@ def resolve(x: np.ndarray, P: np.ndarray, cand: np.ndarray, groups: np.ndarray, 
             break
         T = np.zeros((len(T_c), len(x)))
         T[:, c] = T_c
-        a = T @ x
-        Qa = T @ P @ T.T
-        Qra = P[:3] @ T.T
         try:
-            res = lambda_ils(a, Qa, 2)
+            res = lambda_ils(T @ x, T @ P @ T.T, 2)
         except (np.linalg.LinAlgError, RuntimeError):
             why = "ambiguity covariance not positive definite"
             continue
-        ratio = res.ratio
-        last_ratio = ratio
-        ps = bootstrap_success_rate(res.D)
-        if not ratio >= cfg.ratio_threshold:
-            why = f"ratio {ratio:.2f} below the threshold"
-            continue
-        if ps < cfg.min_success_rate:
-            why = f"success rate {ps:.4f} below the bound"
-            continue
-        if res.sqnorm[0] > _chi2_bound(cfg.guard_p, len(a)):
-            why = f"fix {res.sqnorm[0]:.1f} (χ², {len(a)} dof) from its float solution"
-            continue
-        a_int = res.candidates[0]
-        d = np.linalg.solve(Qa, a - a_int)
-        r_fix = x[:3] - Qra @ d
-        P_fix = P[:3, :3] - Qra @ np.linalg.solve(Qa, Qra.T)
-        x_fix = x - P @ T.T @ d
-        w = fixed_residuals(x_fix)
-        if len(w) and np.max(np.abs(w)) > cfg.guard_sigma:
-            why = f"fixed phase residual {np.max(np.abs(w)):.1f} σ"
-            continue
-        return ArOutcome(Fix(r_fix, 0.5 * (P_fix + P_fix.T), T, a_int, ratio, ps, len(a)), ratio, "")
+        last_ratio = res.ratio
+        fix, why = _validate(x, P, T, res, cfg, fixed_residuals, bootstrap_success_rate(res.D))
+        if fix is None and cfg.partial and n_drop == 0:
+            fix, why_sub = _subset_par(x, P, T, res, cfg, fixed_residuals)
+            why = why if fix is None else why_sub
+        if fix is not None:
+            return ArOutcome(fix, fix.ratio, "")
     return ArOutcome(None, last_ratio, why)
