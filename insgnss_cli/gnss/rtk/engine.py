@@ -69,6 +69,9 @@ class RtkResult:
     slips: dict[str, int]
     warnings: list[str]
     counts: dict[str, int]
+    resets: np.ndarray  # (E, S, F) bool: ambiguity (re)initialised at this rover epoch (new arc, slip, gate)
+    sats: np.ndarray  # (S,) satellite keys system * 1000 + prn of the resets' axis 1
+    used: np.ndarray  # (E, S, F) bool: phase of both receivers used at this rover epoch
 
 
 def _match_base(t_rover: np.ndarray, t_base: np.ndarray, max_age_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -156,11 +159,17 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     ns = np.zeros(n_e, dtype=np.uint8)
     ratio_out = np.zeros(n_e, dtype=np.float32)
     last_seen = np.full((n_s, N_SLOTS), -np.inf)
-    prev_b, prev_e, t_prev = -1, -1, None
+    t_prev = None
+    # slips counted up to the last epoch each ambiguity was used: a slip while a satellite is
+    # below the mask (or its base epoch skipped) still resets it when it returns
+    seen_r = np.zeros((n_s, N_SLOTS), dtype=cum_r.dtype)
+    seen_b = np.zeros((n_s, N_SLOTS), dtype=cum_b.dtype)
     glo_fixable = plan.system != SYSTEMS["GLONASS"]
     slot_mask = np.zeros(N_SLOTS, bool)
     slot_mask[list(slots)] = True
     n_imprecise = 0
+    resets = np.zeros((n_e, n_s, N_SLOTS), bool)
+    used = np.zeros((n_e, n_s, N_SLOTS), bool)
     n_too_old = n_no_data = 0
     for k in range(n_e):
         b = int(bidx[k])
@@ -187,10 +196,9 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         code_ok = sat_ok[:, None] & np.isfinite(rov.psr[k]) & np.isfinite(bas.psr[b]) & slot_mask
         phase_ok = code_ok & np.isfinite(rov.phase[k]) & np.isfinite(bas.phase[b])
         slipped = np.zeros((n_s, N_SLOTS), bool)
-        slipped |= (cum_r[k] - (cum_r[prev_e] if prev_e >= 0 else 0)) > 0
-        slipped |= (cum_b[b] - (cum_b[prev_b] if prev_b >= 0 else 0)) > 0
+        slipped |= cum_r[k] > seen_r
+        slipped |= cum_b[b] > seen_b
         slipped |= (t_r[k] - last_seen) > cfg.max_gap_s
-        prev_b, prev_e = b, k
         idx_all = kf.amb(*np.nonzero(np.ones((n_s, N_SLOTS), bool)))
         act = kf.active[idx_all].reshape(n_s, N_SLOTS)
         gone = act & ((t_r[k] - last_seen) > cfg.max_gap_s) & ~phase_ok
@@ -201,11 +209,15 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         sd_code0 = zr.code - zb.code[b]
         sd_phase0 = zr.phase - zb.phase[b]
         new = phase_ok & (slipped | ~act)
+        resets[k] = new
+        used[k] = phase_ok
         if new.any():
             s_i, f_i = np.nonzero(new)
             kf.reset_amb(kf.amb(s_i, f_i), (sd_phase0[s_i, f_i] - sd_code0[s_i, f_i]) / lam[s_i, f_i],
                          cfg.sigma_amb0_cycles)
         last_seen[phase_ok] = t_r[k]
+        seen_r[phase_ok] = cum_r[k][phase_ok]
+        seen_b[phase_ok] = cum_b[b][phase_ok]
         baseline_m = float(np.linalg.norm(kf.x[:3] - r_base))
         var_sd = 2.0 * ddm.sd_variance(el, cfg.sigma_phase_m, cfg.sigma_phase_el_m,
                                        cfg.sigma_phase_baseline_m_per_10km * baseline_m / 1e4)
@@ -231,6 +243,7 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         if bad.any():
             for m in np.flatnonzero(bad & dd0.phase):
                 s_m, f_m = int(dd0.sat[m]), int(dd0.slot[m])
+                resets[k, s_m, f_m] = True
                 kf.reset_amb(kf.amb(s_m, f_m), (sd_phase0[s_m, f_m] - sd_code0[s_m, f_m]) / lam[s_m, f_m],
                              cfg.sigma_amb0_cycles)
             slip_counts["innovation"] = slip_counts.get("innovation", 0) + int((bad & dd0.phase).sum())
@@ -268,7 +281,7 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         warnings.append(f"{n_too_old} rover epochs without base observations within rtk.max_age_s = "
                         f"{cfg.max_age_s:g} s: single-point positions (status 5) or none")
     cols = _columns(t_r, out_r, out_P, status, ns, ratio_out, np.where(bidx >= 0, age, np.nan))
-    return RtkResult(cols, out_r, flt_r, flt_P, out_P, slip_counts, warnings, counts)
+    return RtkResult(cols, out_r, flt_r, flt_P, out_P, slip_counts, warnings, counts, resets, plan.sats, used)
 
 
 @dataclass
