@@ -396,6 +396,14 @@ class RtkCfg(_Strict):
     fix_max_sigma_m: float = Field(0.05, gt=0, description=(
         "A validated fix whose position σ (3D) is above this is output as float (a partial set that fixes too "
         "little), though held, m. Example: 0.05"))
+    iono_estimate_above_km: float | None = Field(5.0, ge=0, description=(
+        "Estimate a single-differenced slant ionosphere per satellite (random walk) when the baseline is longer "
+        "than this, km; null: never (the ionosphere is left to cancel). Example: 5"))
+    iono_sigma_m_per_10km: float = Field(0.03, gt=0, description=(
+        "Initial σ of a satellite's single-differenced ionosphere (at its L1/E1/B1 carrier), m per 10 km of "
+        "baseline (at least 1 mm). Example: 0.03"))
+    iono_noise_m_rt_s_per_10km: float = Field(2e-4, ge=0, description=(
+        "Random walk of the single-differenced ionosphere, m/√s per 10 km of baseline. Example: 2e-4"))
     reject_sigma: float = Field(30.0, gt=0, description=(
         "A DD phase innovation beyond this many σ of its prediction resets that ambiguity (a slip the tests "
         "missed). Example: 30"))
@@ -431,6 +439,9 @@ class RtkCfg(_Strict):
             sigma_pos0_m=self.initial_position_sigma_m, reject_sigma=self.reject_sigma, max_gap_s=self.max_gap_s,
             fix_and_hold=self.fix_and_hold, hold_sigma_cycles=self.hold_sigma_cycles,
             fix_max_sigma_m=self.fix_max_sigma_m,
+            iono_estimate_above_m=None if self.iono_estimate_above_km is None else self.iono_estimate_above_km * 1e3,
+            iono_sigma_m_per_10km=self.iono_sigma_m_per_10km,
+            iono_noise_m_rt_s_per_10km=self.iono_noise_m_rt_s_per_10km,
             ar=ArSettings(self.ratio_threshold, self.min_success_rate, self.min_fix_ambiguities, self.partial_ar,
                           self.partial_ar_max_drops, self.fix_guard_p, self.fix_guard_sigma),
             slips=SlipThresholds(self.slip_gf_m, self.slip_mw_cycles, self.slip_doppler_cycles,

@@ -108,4 +108,25 @@ def simulated_pair(duration_s: float = 3600.0, rate_hz: float = 1.0, baseline_m:
         ro["adr"] = ro["adr"].copy()
         ro["adr"][after] -= cycles  # adr = −phase
         slips.append((k // 1000, k % 1000, sig, float(ro["t"][start]), cycles))
-    return SimPair(ro, rov.epochs, bas.obs, bas.epochs, r_base, eph, glo, r_rov, slips)
+    bo = dict(bas.obs)
+    for o in (ro, bo):  # lock flags as a receiver reports them: the injected slips carry no LLI
+        n = len(o["psr"])
+        o.update(phase_lock=np.ones(n, bool), code_lock=np.ones(n, bool), parity_known=np.ones(n, bool),
+                 half_cycle_added=np.zeros(n, bool))
+    return SimPair(ro, rov.epochs, bo, bas.epochs, r_base, eph, glo, r_rov, slips)
+
+
+def write_sim_trial(pair: SimPair, dest: Path) -> Path:
+    """A trial file of a simulated pair (rover /gnss/..., base /base/..., ephemerides)."""
+    groups = {
+        "gnss/obs": make_group("gnss/obs", {}, **pair.rover_obs),
+        "gnss/epochs": make_group("gnss/epochs", {}, **pair.rover_epochs),
+        "base/obs": make_group("base/obs", {}, **pair.base_obs),
+        "base/epochs": make_group("base/epochs", {}, **pair.base_epochs),
+        "base/position": make_group("base/position", {"source": "given"}, r_e=pair.r_base_e.reshape(1, 3),
+                                    sigma_m=np.zeros(1)),
+        "gnss/ephemeris": make_group("gnss/ephemeris", {}, **pair.eph),
+        "gnss/glonass_ephemeris": make_group("gnss/glonass_ephemeris", {}, **pair.glo_eph),
+    }
+    write_trial(dest, groups, {}, [])
+    return dest

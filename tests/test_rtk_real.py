@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from insgnss_cli.commands.rtk import lc_measurements, rtk_config, run_trial
+from insgnss_cli.commands.rtk import lc_columns, rtk_config, rtk_lc_columns, run_trial
 from insgnss_cli.nav import earth
 from insgnss_cli.store import Trial
 from tests.conftest import shared_file
@@ -86,11 +86,23 @@ def test_geonet_static(geonet):
     assert res.columns["status"][-1] == 1
 
 
-def test_lc_measurements_from_rtk(geonet_l1l2):
-    m = lc_measurements(geonet_l1l2.columns)
+def test_lc_columns_from_rtk(geonet, geonet_l1l2, tmp_path):
+    m = lc_columns(geonet_l1l2.columns)
     assert len(m["t"]) == len(geonet_l1l2.columns["t"])
-    np.testing.assert_allclose(m["r_e"], geonet_l1l2.r_e, atol=1e-6)  # lat/lon/h → ECEF round trip
-    assert m["sigma_enu"].shape == (len(m["t"]), 3)
+    r_e = np.asarray(earth.geodetic_to_ecef(m["lat"], m["lon"], m["h"])).reshape(-1, 3)
+    np.testing.assert_allclose(r_e, geonet_l1l2.r_e, atol=1e-6)  # lat/lon/h → ECEF round trip
+    assert np.all(np.isnan(m["v_enu"])) and m["sigma_enu"].shape == (len(m["t"]), 3)
+    only_fixed = lc_columns(geonet_l1l2.columns, (1,))
+    assert len(only_fixed["t"]) == 119
+    # process with gnss.source: rtk reuses a stored /gnss/rtk of the same settings, else computes it
+    cfg = rtk_config([])
+    _, info = rtk_lc_columns(Trial(geonet), cfg)
+    assert info["rtk"].startswith("computed") and info["rtk_fixed"] == 119
+    out = tmp_path / "with_rtk.h5"
+    assert _cli(geonet, "-o", out).returncode == 0
+    cols, info = rtk_lc_columns(Trial(out), cfg)
+    assert info["rtk"] == "trial /gnss/rtk"
+    np.testing.assert_array_equal(cols["t"], m["t"])
 
 
 def test_yamatogawa_fixed_agree_with_their_float():

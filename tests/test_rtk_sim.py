@@ -51,10 +51,9 @@ def test_every_injected_slip_resets_its_ambiguity(drive):
 
 
 def test_fixed_and_float_consistency(drive):
-    """NEES of the float and fixed positions against the truth (3 dof). The engine models the residual
-    ionosphere of a 10 km baseline as white noise (rtk.sigma_phase_baseline_m_per_10km), not as a state, so
-    its slowly varying bias leaves both too confident: mean NEES ≈ 12 here, not 3 (a known limitation,
-    bounded here so that it cannot grow unnoticed)."""
+    """NEES of the float and fixed positions against the truth (3 dof, mean 3 when consistent). On this
+    10 km baseline the ionosphere is estimated per satellite, and rtk.sigma_phase_baseline_m_per_10km adds
+    white noise on top: the fixed σ's come out conservative (mean NEES ≈ 0.3), never overconfident."""
     pair, res = drive
     fixed = res.columns["status"] == 1
     d = res.r_float_e - pair.r_true_e
@@ -62,7 +61,9 @@ def test_fixed_and_float_consistency(drive):
     nees_float = np.einsum("ei,eij,ej->e", d[ok], np.linalg.inv(res.P_float_e[ok]), d[ok])
     d = res.r_e[fixed] - pair.r_true_e[fixed]
     nees_fixed = np.einsum("ei,eij,ej->e", d, np.linalg.inv(res.P_e[fixed]), d)
-    assert 1.0 < nees_float.mean() < 20.0, nees_float.mean()
-    assert 1.0 < nees_fixed.mean() < 20.0, nees_fixed.mean()
+    print(f"NEES float {nees_float.mean():.2f}, fixed {nees_fixed.mean():.2f}")
+    assert nees_float.mean() < 9.0, nees_float.mean()
+    assert nees_fixed.mean() < 3.0, nees_fixed.mean()
+    assert np.mean(nees_fixed > 11.34) < 0.01  # χ²(3) 99 % quantile: hardly any fixed epoch beyond it
     rms = np.sqrt(np.mean(d**2, axis=0))
-    assert np.all(rms < 0.02), rms
+    assert np.all(rms < 0.005), rms

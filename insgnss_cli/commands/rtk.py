@@ -4,6 +4,7 @@ of ``gnss.source: rtk``."""
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -100,12 +101,35 @@ def summary(result: RtkResult) -> dict:
             "slips": dict(result.slips), "base_too_old": result.counts.get("base_too_old", 0)}
 
 
-def lc_measurements(rtk: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """/gnss/rtk as loosely coupled position measurements: t, r_e (ECEF m), sigma_enu (m), status;
-    epochs without a position are dropped (the caller counts them: ``len(rtk['t']) - len(out['t'])``)."""
-    from insgnss_cli.nav import earth
+def lc_columns(rtk: dict[str, np.ndarray], statuses: tuple[int, ...] = (1, 2, 4, 5)) -> dict[str, np.ndarray]:
+    """/gnss/rtk as loosely coupled position measurements, the columns ``pipeline.gnss_measurements``
+    takes from a source: t, lat, lon, h, sigma_enu (m), v_enu and sigma_v_enu (NaN: the engine
+    estimates no velocity, so the LC update is position-only), n_used, status. Epochs without a
+    position or with another status are left out (the caller counts them)."""
+    st = np.asarray(rtk["status"])
+    ok = np.isfinite(rtk["lat"]) & np.isin(st, statuses)
+    n = int(ok.sum())
+    return {"t": np.asarray(rtk["t"])[ok], "lat": np.asarray(rtk["lat"])[ok], "lon": np.asarray(rtk["lon"])[ok],
+            "h": np.asarray(rtk["h"])[ok], "sigma_enu": np.asarray(rtk["sigma_enu"], dtype=float)[ok],
+            "v_enu": np.full((n, 3), np.nan), "sigma_v_enu": np.full((n, 3), np.nan),
+            "n_used": np.asarray(rtk["ns"])[ok].astype(np.int64), "status": st[ok]}
 
-    ok = np.isfinite(rtk["lat"]) & np.isin(rtk["status"], (1, 2, 4, 5))
-    r_e = earth.geodetic_to_ecef(rtk["lat"][ok], rtk["lon"][ok], rtk["h"][ok])
-    return {"t": np.asarray(rtk["t"])[ok], "r_e": np.asarray(r_e).reshape(-1, 3),
-            "sigma_enu": np.asarray(rtk["sigma_enu"], dtype=float)[ok], "status": np.asarray(rtk["status"])[ok]}
+
+def rtk_lc_columns(trial: Trial, cfg: RtkCfg) -> tuple[dict[str, np.ndarray], dict]:
+    """``gnss.source: rtk``: the trial's /gnss/rtk when it was made with these rtk settings, else the
+    engine run here (not stored); the LC columns (:func:`lc_columns`) and what was used (report.gnss)."""
+    g = trial.groups.get("gnss/rtk")
+    stored = g.attrs.get("settings") if g is not None else None  # JSON, parsed when the trial is read
+    if isinstance(stored, str):
+        stored = json.loads(stored)
+    if stored == json.loads(cfg.model_dump_json()):
+        cols, info = {k: np.asarray(v) for k, v in g.columns.items()}, {"rtk": "trial /gnss/rtk"}
+    else:
+        cols = run_trial(trial, cfg).columns
+        info = {"rtk": "computed in process (rtk: settings)"}
+    out = lc_columns(cols)
+    st = np.asarray(cols["status"])
+    info.update({"rtk_epochs": int(len(st)), "rtk_fixed": int((st == 1).sum()), "rtk_float": int((st == 2).sum()),
+                 "rtk_dgps": int((st == 4).sum()), "rtk_single": int((st == 5).sum()),
+                 "rtk_without_position": int(len(st) - len(out["t"]))})
+    return out, info

@@ -6,7 +6,9 @@ mask with code and phase at both receivers, slips of either receiver reset their
 the float update on DD phase and code, then AR (``resolve``) and, with fix-and-hold, the fixed
 DD ambiguities fed back as pseudo-measurements of σ ``hold_sigma_cycles``. A validated fix whose
 position σ (3D) stays above ``fix_max_sigma_m`` (a partial set that fixes too little) is output
-as float, though held. Without a base within
+as float, though held. Baselines longer than ``iono_estimate_above_m`` get one single-differenced
+slant ionosphere state per satellite (random walk growing with the baseline; −μI on the phase,
++μI on the code, μ = (f_0/f)²), shorter ones leave it to cancel. Without a base within
 the age limit the epoch takes the rover's SPP (status 5, counted); with a base but no usable phase
 DD, the code-DD solution (status 4, DGPS). Status codes are RTKLIB's Q: 1 fixed, 2 float,
 4 DGPS, 5 single.
@@ -54,6 +56,9 @@ class RtkSettings:
     fix_and_hold: bool = True
     hold_sigma_cycles: float = 0.03
     fix_max_sigma_m: float = 0.05
+    iono_estimate_above_m: float | None = 5000.0
+    iono_sigma_m_per_10km: float = 0.03
+    iono_noise_m_rt_s_per_10km: float = 2e-4
     ar: ArSettings = field(default_factory=ArSettings)
     slips: SlipThresholds = field(default_factory=SlipThresholds)
     base_check_m: float | None = 30.0
@@ -165,6 +170,8 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     seen_r = np.zeros((n_s, N_SLOTS), dtype=cum_r.dtype)
     seen_b = np.zeros((n_s, N_SLOTS), dtype=cum_b.dtype)
     glo_fixable = plan.system != SYSTEMS["GLONASS"]
+    iono_scale = (lam / lam[:, :1]) ** 2  # (f_0/f)²: the slot's ionosphere per metre at slot 0
+    iono_on = False
     slot_mask = np.zeros(N_SLOTS, bool)
     slot_mask[list(slots)] = True
     n_imprecise = 0
@@ -183,12 +190,16 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         # --- time update ---
         if not kf.pos_init:
             kf.init_position(spp.r_e[k], cfg.sigma_pos0_m)
-        elif cfg.mode == "kinematic":
-            dt = t_r[k] - t_prev
-            v = spp.v_e[k] if np.all(np.isfinite(spp.v_e[k])) else None
-            kf.predict(dt, v, cfg.q_pos_m_rt_s, cfg.q_amb_cycles_rt_s)
+            iono_on = cfg.iono_estimate_above_m is not None and \
+                float(np.linalg.norm(kf.x[:3] - r_base)) > cfg.iono_estimate_above_m
         else:
-            kf.predict(t_r[k] - t_prev, None, 0.0, cfg.q_amb_cycles_rt_s)
+            per_10km = float(np.linalg.norm(kf.x[:3] - r_base)) / 1e4
+            q_iono = cfg.iono_noise_m_rt_s_per_10km * per_10km
+            if cfg.mode == "kinematic":
+                v = spp.v_e[k] if np.all(np.isfinite(spp.v_e[k])) else None
+                kf.predict(t_r[k] - t_prev, v, cfg.q_pos_m_rt_s, cfg.q_amb_cycles_rt_s, q_iono)
+            else:
+                kf.predict(t_r[k] - t_prev, None, 0.0, cfg.q_amb_cycles_rt_s, q_iono)
         t_prev = t_r[k]
         # --- usable satellites and slips ---
         el = zb.el[b]
@@ -221,15 +232,22 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         baseline_m = float(np.linalg.norm(kf.x[:3] - r_base))
         var_sd = 2.0 * ddm.sd_variance(el, cfg.sigma_phase_m, cfg.sigma_phase_el_m,
                                        cfg.sigma_phase_baseline_m_per_10km * baseline_m / 1e4)
+        iono_sats = np.flatnonzero(code_ok.any(axis=1)) if iono_on else np.zeros(0, dtype=np.int64)
+        if len(iono_sats):  # a satellite whose every used phase is new starts its ionosphere afresh
+            fresh = ~kf.active[kf.iono(iono_sats)] | ~np.any(phase_ok[iono_sats] & ~new[iono_sats], axis=1)
+            if fresh.any():
+                kf.reset_amb(kf.iono(iono_sats[fresh]), 0.0, max(cfg.iono_sigma_m_per_10km * baseline_m / 1e4, 1e-3))
         refs_p = ddm.pick_references(plan.system, el, phase_ok, slots)
         refs_c = ddm.pick_references(plan.system, el, code_ok, slots)
         amb_used = np.flatnonzero(phase_ok.ravel())
-        idx = np.concatenate((np.arange(3), 3 + amb_used))
+        idx = np.concatenate((np.arange(3), 3 + amb_used, kf.iono(iono_sats)))
         col = np.full(n_s * N_SLOTS, -1)
         col[amb_used] = 3 + np.arange(len(amb_used))
+        col_iono = np.full(n_s, -1)
+        col_iono[iono_sats] = 3 + len(amb_used) + np.arange(len(iono_sats))
         dd = ddm.build_dd(plan.system, var_sd, code_ok, phase_ok, refs_p, refs_c, cfg.code_phase_ratio)
         em = _EpochModel(rov.sat_r[k], rov.cdt[k], omega, rov.psr[k], rov.phase[k], lam, zb.code[b], zb.phase[b],
-                         dd, col)
+                         dd, col, col_iono, iono_scale)
         v0, H0, R0 = em.residuals(kf.x[idx])
         dd0 = dd
         if not len(v0):
@@ -272,7 +290,13 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         status[k] = Q_FIX if precise else Q_FLOAT
         n_imprecise += not precise
         if cfg.fix_and_hold:
-            kf.update(idx, _HoldModel(out.fix.T, out.fix.a_int, cfg.hold_sigma_cycles).residuals, n_iter=1)
+            # hold only what the float knows less well than the hold σ: repeated every epoch, the pseudo-
+            # measurements would otherwise pile up information without bound, and the float covariance
+            # would no longer describe the float error (the wrong-fix guard tests the float against it)
+            T = out.fix.T
+            loose = np.einsum("ij,jk,ik->i", T, kf.P[np.ix_(idx, idx)], T) > cfg.hold_sigma_cycles**2
+            if loose.any():
+                kf.update(idx, _HoldModel(T[loose], out.fix.a_int[loose], cfg.hold_sigma_cycles).residuals, n_iter=1)
     counts = {"epochs": n_e, "fixed": int((status == Q_FIX).sum()), "float": int((status == Q_FLOAT).sum()),
               "dgps": int((status == Q_DGPS).sum()), "single": int((status == Q_SINGLE).sum()),
               "none": int((status == 0).sum()), "base_too_old": int(n_too_old),
@@ -298,6 +322,8 @@ class _EpochModel:
     base_phase: np.ndarray
     dd: ddm.DdSet
     col: np.ndarray  # state-subset column of ambiguity s * N_SLOTS + f (−1: not in the subset)
+    col_iono: np.ndarray  # (S,) state-subset column of the satellite's ionosphere (−1: not estimated)
+    iono_scale: np.ndarray  # (S, F) (f_0/f)²
     _last: tuple | None = None  # (key, (v, H, R)) of the last linearisation
     _xs: np.ndarray | None = None  # its state
 
@@ -318,6 +344,16 @@ class _EpochModel:
         H[m, ci] = li
         H[m, cj] = -lj
         v[m] -= li * xs[ci] - lj * xs[cj]
+        # ionosphere: −μI on the phase, +μI on the code (μ = (f_0/f)², I at slot 0)
+        ii, ij = self.col_iono[dd.sat], self.col_iono[dd.ref]
+        est = (ii >= 0) & (ij >= 0)
+        if est.any():
+            e = np.flatnonzero(est)
+            sign = np.where(dd.phase[e], -1.0, 1.0)
+            mi, mj = self.iono_scale[dd.sat[e], dd.slot[e]], self.iono_scale[dd.ref[e], dd.slot[e]]
+            H[e, ii[e]] = sign * mi
+            H[e, ij[e]] = -sign * mj
+            v[e] -= sign * (mi * xs[ii[e]] - mj * xs[ij[e]])
         out = (v, H, dd.R)
         self._last = (key, out)
         self._xs = xs.copy()
