@@ -352,6 +352,9 @@ class RtkCfg(_Strict):
         "GALILEO]"))
     elevation_mask_deg: float = Field(10.0, ge=0, lt=90, description=(
         "Elevation mask (at the base), degrees. Example: 15"))
+    ar_elevation_mask_deg: float = Field(15.0, ge=0, lt=90, description=(
+        "Ambiguities of satellites below this elevation stay float (used, not fixed; RTKLIB pos2-arelmask), "
+        "degrees. Example: 15"))
     max_age_s: float = Field(30.0, gt=0, description=(
         "Largest time between a rover epoch and the base epoch used with it (age of corrections), s; rover epochs "
         "without a base epoch this close fall back to single-point positions (status 5), counted. Example: 30"))
@@ -431,7 +434,8 @@ class RtkCfg(_Strict):
 
         return RtkSettings(
             mode=mode or self.mode, frequencies=self.frequencies, systems=tuple(SYSTEMS[x] for x in self.systems),
-            elevation_mask_rad=math.radians(self.elevation_mask_deg), max_age_s=self.max_age_s,
+            elevation_mask_rad=math.radians(self.elevation_mask_deg),
+            ar_elevation_mask_rad=math.radians(self.ar_elevation_mask_deg), max_age_s=self.max_age_s,
             sigma_phase_m=self.sigma_phase_m, sigma_phase_el_m=self.sigma_phase_el_m,
             sigma_phase_baseline_m_per_10km=self.sigma_phase_baseline_m_per_10km,
             code_phase_ratio=self.code_phase_ratio, sigma_amb0_cycles=self.sigma_ambiguity_init_cycles,

@@ -41,7 +41,8 @@ class RtkSettings:
     mode: str = "kinematic"
     frequencies: str = "l1+l2"
     systems: tuple[int, ...] = (SYSTEMS["GPS"], SYSTEMS["GALILEO"], SYSTEMS["BEIDOU"], SYSTEMS["QZSS"])
-    elevation_mask_rad: float = float(np.deg2rad(15.0))
+    elevation_mask_rad: float = float(np.deg2rad(10.0))
+    ar_elevation_mask_rad: float = float(np.deg2rad(15.0))
     max_age_s: float = 30.0
     sigma_phase_m: float = 0.003
     sigma_phase_el_m: float = 0.003
@@ -275,7 +276,8 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
             continue
         # --- ambiguity resolution ---
         s_c, f_c = np.divmod(amb_used, N_SLOTS)
-        fixable = glo_fixable[s_c] & ~rov.half[k][s_c, f_c] & ~bas.half[b][s_c, f_c]
+        fixable = glo_fixable[s_c] & ~rov.half[k][s_c, f_c] & ~bas.half[b][s_c, f_c] & \
+            (el[s_c] >= cfg.ar_elevation_mask_rad)
         cand_cols = np.flatnonzero(fixable) + 3
         groups = plan.system[s_c[fixable]] * N_SLOTS + f_c[fixable]
 
@@ -294,7 +296,7 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
             # measurements would otherwise pile up information without bound, and the float covariance
             # would no longer describe the float error (the wrong-fix guard tests the float against it)
             T = out.fix.T
-            loose = np.einsum("ij,jk,ik->i", T, kf.P[np.ix_(idx, idx)], T) > cfg.hold_sigma_cycles**2
+            loose = np.sum((T @ kf.P[np.ix_(idx, idx)]) * T, axis=1) > cfg.hold_sigma_cycles**2
             if loose.any():
                 kf.update(idx, _HoldModel(T[loose], out.fix.a_int[loose], cfg.hold_sigma_cycles).residuals, n_iter=1)
     counts = {"epochs": n_e, "fixed": int((status == Q_FIX).sum()), "float": int((status == Q_FLOAT).sum()),

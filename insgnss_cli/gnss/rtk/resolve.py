@@ -62,18 +62,20 @@ def _chi2_bound(p: float, dof: int) -> float:
 
 def dd_transform(cand: np.ndarray, groups: np.ndarray, el: np.ndarray) -> np.ndarray | None:
     """Rows N_i − N_pivot per group (pivot: highest); ``cand`` state columns, (K,) group ids."""
-    rows = []
-    for g in np.unique(groups):
-        k = np.flatnonzero(groups == g)
-        if len(k) < 2:
-            continue
-        piv = k[np.argmax(el[k])]
-        for i in k:
-            if i != piv:
-                r = np.zeros(len(cand))
-                r[i], r[piv] = 1.0, -1.0
-                rows.append(r)
-    return np.array(rows) if rows else None
+    if len(cand) < 2:
+        return None
+    order = np.lexsort((-el, groups))  # by group, highest first
+    g = groups[order]
+    first = np.r_[True, g[1:] != g[:-1]]
+    pivot = order[first][np.cumsum(first) - 1]  # each member's group pivot
+    member = ~first
+    if not member.any():
+        return None
+    rows = np.zeros((int(member.sum()), len(cand)))
+    k = np.arange(len(rows))
+    rows[k, order[member]] = 1.0
+    rows[k, pivot[member]] = -1.0
+    return rows
 
 
 def _validate(x, P, T, res, cfg: ArSettings, fixed_residuals, ps: float) -> tuple[Fix | None, str]:
