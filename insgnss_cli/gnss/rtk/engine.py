@@ -32,6 +32,7 @@ from insgnss_cli.nav import earth
 from insgnss_cli.schema import SYSTEMS
 
 Q_FIX, Q_FLOAT, Q_DGPS, Q_SINGLE = 1, 2, 4, 5
+BASE_CHECK_EPOCHS = 60
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,16 @@ def _check_base_position(base_obs, base_epochs, eph, glo_eph, r_base: np.ndarray
     """Refuse a base position far from the base's own SPP (a wrong --base-position or header)."""
     if limit_m is None:
         return
-    spp = spp_batch(base_obs, base_epochs, eph, alpha, beta, SppConfig(), glo_eph)
+    # at most BASE_CHECK_EPOCHS epochs spread over the run: a median of SPP fixes needs no more
+    t_b = np.asarray(base_epochs["t"], dtype=float)
+    pick = np.unique(np.linspace(0, len(t_b) - 1, min(len(t_b), BASE_CHECK_EPOCHS)).round().astype(np.int64))
+    ep = np.asarray(base_obs["epoch"], dtype=np.int64)
+    new_index = np.full(len(t_b), -1)
+    new_index[pick] = np.arange(len(pick))
+    rows = new_index[ep] >= 0
+    sub_obs = {k: np.asarray(v)[rows] for k, v in base_obs.items()}
+    sub_obs["epoch"] = new_index[ep[rows]]
+    spp = spp_batch(sub_obs, {"t": t_b[pick]}, eph, alpha, beta, SppConfig(), glo_eph)
     ok = has_fix(spp.columns["status"])
     if not ok.any():
         return

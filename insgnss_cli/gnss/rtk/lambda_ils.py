@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from scipy.special import erf
 
 
 @dataclass(frozen=True)
@@ -225,4 +226,4 @@ def lambda_ils(a_float: np.ndarray, Q: np.ndarray, m: int = 2) -> IlsResult:
 def bootstrap_success_rate(D: np.ndarray) -> float:
     """Π (2Φ(1/(2√d_i)) − 1) over the conditional variances of the decorrelated ambiguities
     (Teunissen 1998), Φ the standard normal CDF: 2Φ(x) − 1 = erf(x/√2)."""
-    return float(np.prod([math.erf(1.0 / (2.0 * math.sqrt(d)) / math.sqrt(2.0)) for d in D]))
+    return float(np.prod(erf(1.0 / (2.0 * np.sqrt(np.asarray(D, dtype=float))) / math.sqrt(2.0))))

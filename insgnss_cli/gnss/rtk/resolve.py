@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from scipy.special import erf
 
 from insgnss_cli.chi2 import chi2_isf
 from insgnss_cli.gnss.rtk.lambda_ils import IlsResult, bootstrap_success_rate, lambda_ils, search
@@ -103,7 +104,7 @@ def _validate(x, P, T, res, cfg: ArSettings, fixed_residuals, ps: float) -> tupl
 
 def _success_rates(D: np.ndarray) -> np.ndarray:
     """Bootstrapped success rate of the trailing decorrelated ambiguities j.. n−1, for each j."""
-    p = np.array([bootstrap_success_rate(D[j:j + 1]) for j in range(len(D))])
+    p = erf(1.0 / (2.0 * np.sqrt(D)) / np.sqrt(2.0))  # per component, as in bootstrap_success_rate
     return np.cumprod(p[::-1])[::-1]
 
 
