@@ -86,8 +86,9 @@ def detect_slips(t: np.ndarray, phase: np.ndarray, psr: np.ndarray, doppler: np.
 
 
 def _mw_jumps(l1, l2, p1, p2, lam1, lam2, both, reset, thr_cycles):
-    """Melbourne–Wübbena test: MW = (L1 − L2) − (P1/λ1 + P2/λ2)/(1/λ1 + 1/λ2)/λ_WL... in cycles,
-    λ_WL = 1/(1/λ1 − 1/λ2); compared with the running mean of its arc (reset at other slips)."""
+    """Melbourne–Wübbena test, in wide-lane cycles: MW = (L1 − L2) − (f1·P1 + f2·P2)/(f1 + f2)/λ_WL
+    with λ_WL = c/(f1 − f2) (here f = 1/λ in cycles per metre), compared with the running mean of
+    its arc (restarted at the other slips and at its own)."""
     f1, f2 = 1.0 / lam1, 1.0 / lam2  # cycles per metre ∝ frequency
     lam_wl = 1.0 / (f1 - f2)
     mw = (l1 - l2) - (f1 * p1 + f2 * p2) / (f1 + f2) / lam_wl
