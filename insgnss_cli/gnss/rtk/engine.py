@@ -260,7 +260,6 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         em = _EpochModel(rov.sat_r[k], rov.cdt[k], omega, rov.psr[k], rov.phase[k], lam, zb.code[b], zb.phase[b],
                          dd, col, col_iono, iono_scale)
         v0, H0, R0 = em.residuals(kf.x[idx])
-        dd0 = dd
         if not len(v0):
             n_no_data += 1
             if spp_ok[k]:
@@ -270,17 +269,17 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         S0 = H0 @ kf.P[np.ix_(idx, idx)] @ H0.T + R0
         bad = np.abs(v0) > cfg.reject_sigma * np.sqrt(np.diag(S0))
         if bad.any():
-            for m in np.flatnonzero(bad & dd0.phase):
-                s_m, f_m = int(dd0.sat[m]), int(dd0.slot[m])
+            for m in np.flatnonzero(bad & dd.phase):
+                s_m, f_m = int(dd.sat[m]), int(dd.slot[m])
                 resets[k, s_m, f_m] = True
                 kf.reset_amb(kf.amb(s_m, f_m), (sd_phase0[s_m, f_m] - sd_code0[s_m, f_m]) / lam[s_m, f_m],
                              cfg.sigma_amb0_cycles)
-            slip_counts["innovation"] = slip_counts.get("innovation", 0) + int((bad & dd0.phase).sum())
+            slip_counts["innovation"] = slip_counts.get("innovation", 0) + int((bad & dd.phase).sum())
         kf.update(idx, em.residuals)
         xs, Ps = kf.x[idx].copy(), kf.P[np.ix_(idx, idx)].copy()
         flt_r[k], flt_P[k] = xs[:3], Ps[:3, :3]
-        n_phase = int(dd0.phase.sum())
-        ns[k] = len(np.unique(np.concatenate((dd0.sat, dd0.ref))))
+        n_phase = int(dd.phase.sum())
+        ns[k] = len(np.unique(np.concatenate((dd.sat, dd.ref))))
         if n_phase == 0:
             out_r[k], out_P[k], status[k] = xs[:3], Ps[:3, :3], Q_DGPS
             continue
@@ -312,10 +311,13 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     counts = {"epochs": n_e, "fixed": int((status == Q_FIX).sum()), "float": int((status == Q_FLOAT).sum()),
               "dgps": int((status == Q_DGPS).sum()), "single": int((status == Q_SINGLE).sum()),
               "none": int((status == 0).sum()), "base_too_old": int(n_too_old),
-              "fixed_imprecise": int(n_imprecise)}
+              "fixed_imprecise": int(n_imprecise), "too_few_common": int(n_no_data)}
     if n_too_old:
         warnings.append(f"{n_too_old} rover epochs without base observations within rtk.max_age_s = "
                         f"{cfg.max_age_s:g} s: single-point positions (status 5) or none")
+    if n_no_data:
+        warnings.append(f"{n_no_data} rover epochs with a base epoch but fewer than two common satellites of a "
+                        f"system (or no SPP to start from): single-point positions (status 5) or none")
     cols = _columns(t_r, out_r, out_P, status, ns, ratio_out, np.where(bidx >= 0, age, np.nan))
     return RtkResult(cols, out_r, flt_r, flt_P, out_P, slip_counts, warnings, counts, resets, plan.sats, used)
 
