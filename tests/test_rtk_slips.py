@@ -33,7 +33,7 @@ def test_clean_arc_has_no_slip_but_its_start():
     t, ph, p, d, lli = _arc()
     fl = detect_slips(t, ph, p, d, lli, LAM, SlipThresholds())
     assert fl.slip[0, :, :2].all() and not fl.slip[1:].any()
-    assert fl.counts == {"lli": 0, "geometry_free": 0, "melbourne_wubbena": 0, "doppler": 0}
+    assert fl.counts == {"lli": 0, "locktime": 0, "geometry_free": 0, "melbourne_wubbena": 0, "doppler": 0}
 
 
 def test_lli_flag():
@@ -70,3 +70,13 @@ def test_doppler_catches_a_geometry_free_silent_slip():
     fl = detect_slips(t, ph, p, d, lli, LAM, SlipThresholds(mw_cycles=1e9))
     assert fl.slip[25, 0, 0] and fl.slip[25, 0, 1] and fl.counts["doppler"] == 2
     assert not fl.slip[25, 1:].any()  # the other satellites, after the common clock drift is removed
+
+
+def test_lock_time_restart_and_saturation():
+    t, ph, p, d, lli = _arc()
+    lock = np.broadcast_to(t[:, None, None], ph.shape).copy()
+    lock[:, 2] = np.minimum(lock[:, 2], 30.0)  # satellite 2: a u-blox lock time saturating: no slip
+    lock[20:, 1, 0] = t[20:] - t[20] + 0.4  # satellite 1 L1: tracking restarted between epochs 19 and 20
+    fl = detect_slips(t, ph, p, d, lli, LAM, SlipThresholds(), lock)
+    assert fl.slip[20, 1, 0] and fl.counts["locktime"] == 1
+    assert not fl.slip[1:, 2].any() and not fl.slip[21:].any()

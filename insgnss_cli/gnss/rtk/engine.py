@@ -158,8 +158,8 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     lam = plan.wavelength
     omega = omega_of(plan)
     zb = ddm.zero_diff(bas.sat_r, bas.cdt, omega, r_base, bas.psr, bas.phase, lam)
-    sl_r = detect_slips(t_r, rov.phase, rov.psr, rov.doppler, rov.lli, lam, cfg.slips)
-    sl_b = detect_slips(t_b, bas.phase, bas.psr, bas.doppler, bas.lli, lam, cfg.slips)
+    sl_r = detect_slips(t_r, rov.phase, rov.psr, rov.doppler, rov.lli, lam, cfg.slips, rov.locktime)
+    sl_b = detect_slips(t_b, bas.phase, bas.psr, bas.doppler, bas.lli, lam, cfg.slips, bas.locktime)
     slip_counts = {k: sl_r.counts[k] + sl_b.counts[k] for k in sl_r.counts}
     cum_r = np.cumsum(sl_r.slip, axis=0)
     cum_b = np.cumsum(sl_b.slip, axis=0)

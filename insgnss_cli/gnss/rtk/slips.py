@@ -4,6 +4,9 @@ A slip is flagged at epoch k for (satellite, slot) when any of these fires:
 
 - LLI: the receiver says lock was lost (RINEX LLI bit 0, ``phase_lock`` clear), or the phase
   arc restarts (no phase at the previous epoch);
+- lock time (NovAtel RANGE, u-blox RAWX): shorter than the time since the previous phase epoch
+  (tracking restarted in between), or shorter than at that epoch (a saturated u-blox lock time
+  stays at 64.5 s: not a restart);
 - geometry-free: |Δ(λ1L1 − λjLj)| > ``gf_m`` between consecutive phase epochs (both slots flagged;
   the combination keeps only the ionosphere, which changes by mm over seconds);
 - Melbourne–Wübbena: the wide-lane phase minus the narrow-lane code, in wide-lane cycles, departs
@@ -20,6 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+LOCK_TOLERANCE_S = 0.005  # lock times come in ms (u-blox) or finer; epochs tags can jitter by ms
 
 
 @dataclass(frozen=True)
@@ -51,14 +56,22 @@ def _take(a: np.ndarray, prev: np.ndarray) -> np.ndarray:
 
 
 def detect_slips(t: np.ndarray, phase: np.ndarray, psr: np.ndarray, doppler: np.ndarray, lli: np.ndarray,
-                 wavelength_m: np.ndarray, thr: SlipThresholds) -> SlipFlags:
-    """Slip flags of one receiver; ``wavelength_m`` (S, F)."""
+                 wavelength_m: np.ndarray, thr: SlipThresholds, locktime: np.ndarray | None = None) -> SlipFlags:
+    """Slip flags of one receiver; ``wavelength_m`` (S, F); ``locktime`` (E, S, F) s or NaN."""
     valid = np.isfinite(phase)
     prev = _previous_valid(valid)
     restart = valid & (prev < 0)
     lli_slip = valid & lli & ~restart
     slip = restart | lli
     counts = {"lli": int(lli_slip.sum())}
+    lock_slip = np.zeros(valid.shape, bool)
+    if locktime is not None:
+        dt = t[:, None, None] - t[np.maximum(prev, 0)]
+        lock_prev = _take(locktime, prev)
+        have = valid & (prev >= 0) & np.isfinite(locktime) & np.isfinite(lock_prev)
+        lock_slip = have & ((locktime < dt - LOCK_TOLERANCE_S) | (locktime < lock_prev - LOCK_TOLERANCE_S))
+    counts["locktime"] = int((lock_slip & ~slip).sum())
+    slip |= lock_slip
     lam = wavelength_m[None]
     # geometry-free, slot 0 against each other slot
     gf_slip = np.zeros(valid.shape, bool)
