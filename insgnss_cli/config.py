@@ -342,8 +342,8 @@ class RtkCfg(_Strict):
     QZSS ambiguities are fixed; GLONASS is used float-only (no inter-frequency bias calibration)."""
 
     mode: Literal["kinematic", "static"] = Field("kinematic", description=(
-        "Rover dynamics: kinematic (random-walk position moved by the SPP Doppler velocity) or static (one "
-        "position for the whole run); insgnss rtk --mode overrides it. Example: kinematic"))
+        "Rover dynamics: kinematic (random-walk position moved by the velocity of its last two positions) or "
+        "static (one position for the whole run); insgnss rtk --mode overrides it. Example: kinematic"))
     frequencies: Literal["l1", "l1+l2", "l1+l5", "l1+l2+l5"] = Field("l1+l2", description=(
         "Carrier slots used: L1/E1/B1I, L2/E5b/B2I, L5/E5a/B2a; rover and base must track the same signal code in "
         "a slot (L2C against L2P is refused with a warning). Example: l1+l2"))
@@ -372,7 +372,7 @@ class RtkCfg(_Strict):
     ambiguity_noise_cycles_rt_s: float = Field(1e-4, ge=0, description=(
         "Random walk of the float ambiguities, cycles/√s. Example: 1e-4"))
     position_noise_m_rt_s: float = Field(10.0, ge=0, description=(
-        "Kinematic rover: random walk of the position about its Doppler-velocity prediction, m/√s per axis. "
+        "Kinematic rover: random walk of the position about its constant-velocity prediction, m/√s per axis. "
         "Example: 10"))
     initial_position_sigma_m: float = Field(30.0, gt=0, description=(
         "σ per axis of the first position (the rover's SPP), m. Example: 30"))

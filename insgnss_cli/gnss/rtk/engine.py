@@ -33,6 +33,7 @@ from insgnss_cli.schema import SYSTEMS
 
 Q_FIX, Q_FLOAT, Q_DGPS, Q_SINGLE = 1, 2, 4, 5
 BASE_CHECK_EPOCHS = 60
+MAX_VELOCITY_GAP_S = 5.0  # the kinematic prediction extrapolates the last two positions up to this far
 
 
 @dataclass(frozen=True)
@@ -93,8 +94,57 @@ def _match_base(t_rover: np.ndarray, t_base: np.ndarray, max_age_s: float) -> tu
     return np.where(age <= max_age_s, j, -1), age
 
 
+def _velocity(x_hist: list[tuple[float, np.ndarray]], dt_next: float) -> np.ndarray | None:
+    """Velocity of the last two filter positions, for the kinematic prediction over dt_next; None
+    when they are missing or farther apart than MAX_VELOCITY_GAP_S (or the next step is)."""
+    if len(x_hist) < 2:
+        return None
+    (t0, r0), (t1, r1) = x_hist
+    if not 0 < t1 - t0 <= MAX_VELOCITY_GAP_S or dt_next > MAX_VELOCITY_GAP_S:
+        return None
+    return (r1 - r0) / (t1 - t0)
+
+
 def _span(t: np.ndarray) -> str:
     return f"{t[0]:.1f}–{t[-1]:.1f}" if len(t) else "none"
+
+
+def _spp_at(obs: Mapping[str, np.ndarray], t: np.ndarray, pick: np.ndarray, eph, glo_eph, alpha, beta):
+    """SPP of the epochs ``pick`` only (their rows of ``obs``), in the order of ``pick``."""
+    ep = np.asarray(obs["epoch"], dtype=np.int64)
+    new_index = np.full(len(t), -1)
+    new_index[pick] = np.arange(len(pick))
+    rows = new_index[ep] >= 0
+    sub = {k: np.asarray(v)[rows] for k, v in obs.items()}
+    sub["epoch"] = new_index[ep[rows]]
+    return spp_batch(sub, {"t": t[pick]}, eph, alpha, beta, SppConfig(), glo_eph)
+
+
+class _RoverSpp:
+    """The rover's SPP where the engine needs it (its first position, epochs without a base),
+    computed in blocks of ``block`` epochs on first use: most epochs never need one."""
+
+    def __init__(self, obs, t, eph, glo_eph, alpha, beta, block: int = 60):
+        self.args = (obs, t, eph, glo_eph, alpha, beta)
+        self.block = block
+        self.r_e = np.full((len(t), 3), np.nan)
+        self.cov = np.full((len(t), 3, 3), np.nan)
+        self.n_used = np.zeros(len(t), dtype=np.int64)
+        self.done = np.zeros(len(t), bool)
+
+    def at(self, k: int) -> tuple[np.ndarray, np.ndarray, int] | None:
+        """(r_e, covariance, satellites used) of epoch k, None without a fix."""
+        if not self.done[k]:
+            pick = np.arange(k, min(k + self.block, len(self.done)))
+            pick = pick[~self.done[pick]]
+            res = _spp_at(*self.args[:2], pick, *self.args[2:])
+            ok = has_fix(res.columns["status"])
+            self.r_e[pick[ok]], self.cov[pick[ok]] = res.r_e[ok], res.cov_e[ok, :3, :3]
+            self.n_used[pick] = res.columns["n_used"]
+            self.done[pick] = True
+        if not np.all(np.isfinite(self.r_e[k])):
+            return None
+        return self.r_e[k], self.cov[k], int(self.n_used[k])
 
 
 def _check_base_position(base_obs, base_epochs, eph, glo_eph, r_base: np.ndarray, limit_m: float | None,
@@ -105,13 +155,7 @@ def _check_base_position(base_obs, base_epochs, eph, glo_eph, r_base: np.ndarray
     # at most BASE_CHECK_EPOCHS epochs spread over the run: a median of SPP fixes needs no more
     t_b = np.asarray(base_epochs["t"], dtype=float)
     pick = np.unique(np.linspace(0, len(t_b) - 1, min(len(t_b), BASE_CHECK_EPOCHS)).round().astype(np.int64))
-    ep = np.asarray(base_obs["epoch"], dtype=np.int64)
-    new_index = np.full(len(t_b), -1)
-    new_index[pick] = np.arange(len(pick))
-    rows = new_index[ep] >= 0
-    sub_obs = {k: np.asarray(v)[rows] for k, v in base_obs.items()}
-    sub_obs["epoch"] = new_index[ep[rows]]
-    spp = spp_batch(sub_obs, {"t": t_b[pick]}, eph, alpha, beta, SppConfig(), glo_eph)
+    spp = _spp_at(base_obs, t_b, pick, eph, glo_eph, alpha, beta)
     ok = has_fix(spp.columns["status"])
     if not ok.any():
         return
@@ -163,8 +207,8 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     slip_counts = {k: sl_r.counts[k] + sl_b.counts[k] for k in sl_r.counts}
     cum_r = np.cumsum(sl_r.slip, axis=0)
     cum_b = np.cumsum(sl_b.slip, axis=0)
-    spp = spp_batch(rover_obs, rover_epochs, eph, iono_alpha, iono_beta, SppConfig(), glo_eph)
-    spp_ok = has_fix(spp.columns["status"])
+    spp = _RoverSpp(rover_obs, t_r, eph, glo_eph, iono_alpha, iono_beta)
+    x_hist: list[tuple[float, np.ndarray]] = []  # the last two filter positions: the kinematic prediction
     n_e, n_s = len(t_r), len(plan.sats)
     kf = RtkFilter(n_s, N_SLOTS)
     out_r = np.full((n_e, 3), np.nan)
@@ -191,24 +235,26 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     n_too_old = n_no_data = 0
     for k in range(n_e):
         b = int(bidx[k])
-        if b < 0 or not (spp_ok[k] or kf.pos_init):
-            n_too_old += b < 0
-            n_no_data += b >= 0
-            if spp_ok[k]:
-                out_r[k], out_P[k], status[k] = spp.r_e[k], spp.cov_e[k, :3, :3], Q_SINGLE
-                ns[k] = spp.columns["n_used"][k]
-            continue
+        if b < 0 or not kf.pos_init:
+            fix = spp.at(k)
+            if b < 0 or fix is None:
+                n_too_old += b < 0
+                n_no_data += b >= 0
+                if fix is not None:
+                    out_r[k], out_P[k], ns[k] = fix
+                    status[k] = Q_SINGLE
+                continue
         # --- time update ---
         if not kf.pos_init:
-            kf.init_position(spp.r_e[k], cfg.sigma_pos0_m)
+            kf.init_position(fix[0], cfg.sigma_pos0_m)
             iono_on = cfg.iono_estimate_above_m is not None and \
                 float(np.linalg.norm(kf.x[:3] - r_base)) > cfg.iono_estimate_above_m
         else:
             per_10km = float(np.linalg.norm(kf.x[:3] - r_base)) / 1e4
             q_iono = cfg.iono_noise_m_rt_s_per_10km * per_10km
             if cfg.mode == "kinematic":
-                v = spp.v_e[k] if np.all(np.isfinite(spp.v_e[k])) else None
-                kf.predict(t_r[k] - t_prev, v, cfg.q_pos_m_rt_s, cfg.q_amb_cycles_rt_s, q_iono)
+                kf.predict(t_r[k] - t_prev, _velocity(x_hist, t_r[k] - t_prev), cfg.q_pos_m_rt_s,
+                           cfg.q_amb_cycles_rt_s, q_iono)
             else:
                 kf.predict(t_r[k] - t_prev, None, 0.0, cfg.q_amb_cycles_rt_s, q_iono)
         t_prev = t_r[k]
@@ -262,8 +308,10 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         v0, H0, R0 = em.residuals(kf.x[idx])
         if not len(v0):
             n_no_data += 1
-            if spp_ok[k]:
-                out_r[k], out_P[k], status[k] = spp.r_e[k], spp.cov_e[k, :3, :3], Q_SINGLE
+            fix = spp.at(k)
+            if fix is not None:
+                out_r[k], out_P[k], ns[k] = fix
+                status[k] = Q_SINGLE
             continue
         # innovation gate: a phase DD far outside its prior σ is a slip the tests missed
         S0 = H0 @ kf.P[np.ix_(idx, idx)] @ H0.T + R0
@@ -277,6 +325,7 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
             slip_counts["innovation"] = slip_counts.get("innovation", 0) + int((bad & dd.phase).sum())
         kf.update(idx, em.residuals)
         xs, Ps = kf.x[idx].copy(), kf.P[np.ix_(idx, idx)].copy()
+        x_hist = [*x_hist[-1:], (float(t_r[k]), xs[:3].copy())]
         flt_r[k], flt_P[k] = xs[:3], Ps[:3, :3]
         n_phase = int(dd.phase.sum())
         ns[k] = len(np.unique(np.concatenate((dd.sat, dd.ref))))

@@ -3,9 +3,9 @@
 
 State x = [r_e (m), N_(s,f) (cycles) for every satellite s and slot f of the run, I_s (m at the
 satellite's slot-0 carrier)]; a state that is not *active* has no row in the update. Time update:
-static — nothing; kinematic — the position moves by the Doppler velocity of the SPP times Δt (when
-known) with a random walk of ``q_pos_m_rt_s`` (σ² += q²Δt per axis); active ambiguities get a
-random walk of ``q_amb``, ionosphere states one of ``q_iono``.
+static — nothing; kinematic — the position moves by the velocity of the last two filter
+positions times Δt (engine.py; when known) with a random walk of ``q_pos_m_rt_s`` (σ² += q²Δt per
+axis); active ambiguities get a random walk of ``q_amb``, ionosphere states one of ``q_iono``.
 Measurement update: iterated EKF (Bell & Cathey 1993) on the DD residuals, relinearised while the
 step exceeds 1 m, Joseph form (docs/conventions.md).
 """
