@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from insgnss_cli.gnss.rtk.observations import half_cycle_changes
 from insgnss_cli.gnss.rtk.slips import SlipThresholds, detect_slips
 
 C = 299792458.0
@@ -80,3 +81,14 @@ def test_lock_time_restart_and_saturation():
     fl = detect_slips(t, ph, p, d, lli, LAM, SlipThresholds(), lock)
     assert fl.slip[20, 1, 0] and fl.counts["locktime"] == 1
     assert not fl.slip[1:, 2].any() and not fl.slip[21:].any()
+
+
+def test_half_cycle_resolution_and_added_flag_restart_the_ambiguity():
+    have = np.ones((8, 2, 1), bool)
+    half = np.zeros((8, 2, 1), bool)
+    added = np.zeros((8, 2, 1), bool)
+    half[:3, 0] = True  # satellite 0: parity unknown for 3 epochs, then known
+    added[5:, 1] = True  # satellite 1: the receiver adds ½ cycle from epoch 5 on
+    have[4, 1] = False  # (a gap before it: the change is still seen against epoch 3)
+    ch = half_cycle_changes(have, half, added)
+    assert ch[3, 0, 0] and ch[5, 1, 0] and ch.sum() == 2

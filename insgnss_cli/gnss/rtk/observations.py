@@ -25,6 +25,7 @@ import numpy as np
 
 from insgnss_cli.gnss import glonass
 from insgnss_cli.gnss.ephemeris import C_LIGHT, KEPLER_CONSTANTS, earth_rate_for, select_ephemeris, transmit_state
+from insgnss_cli.gnss.rtk.slips import previous_valid, take_previous
 from insgnss_cli.gnss.signals import carrier_frequencies_hz
 from insgnss_cli.schema import SYSTEMS
 
@@ -54,7 +55,7 @@ class Receiver:
     psr: np.ndarray  # m
     phase: np.ndarray  # cycles (L = −adr)
     doppler: np.ndarray  # Hz
-    lli: np.ndarray  # bool: loss of lock flagged (RINEX LLI bit 0 / lock lost)
+    lli: np.ndarray  # bool: loss of lock flagged (RINEX LLI bit 0 / lock lost), or a half-cycle change
     half: np.ndarray  # bool: half-cycle ambiguity not resolved (RINEX LLI bit 1)
     locktime: np.ndarray  # s (NaN when unknown)
     sat_r: np.ndarray  # (E, S, 3) satellite ECEF at transmit time (not rotated)
@@ -167,9 +168,21 @@ def build_receiver(obs: Mapping[str, np.ndarray], epochs: Mapping[str, np.ndarra
     half = np.zeros(shape, bool)
     if "parity_known" in obs:
         half = have_phase & ~dense("parity_known", True, bool)
+    added = dense("half_cycle_added", False, bool) if "half_cycle_added" in obs else np.zeros(shape, bool)
+    lli |= half_cycle_changes(have_phase, half, added)
     locktime = dense("locktime")
     sat_r, cdt, ok = _sat_states(t, psr, plan, eph, glo_eph, margin_s)
     return Receiver(t, psr, phase, doppler, lli, half, locktime, sat_r, cdt, ok)
+
+
+def half_cycle_changes(have_phase: np.ndarray, half: np.ndarray, added: np.ndarray) -> np.ndarray:
+    """Epochs (E, S, F) where the phase may have moved by half a cycle since the previous phase epoch:
+    the half-cycle ambiguity got resolved (parity became known: the receiver then corrects the
+    phase by ½ cycle, or not) or the receiver's "½ cycle added" flag changed. The ambiguity restarts
+    there (counted with the LLI slips); while parity is unknown it is never fixed (engine)."""
+    prev = previous_valid(have_phase)
+    had = prev >= 0
+    return have_phase & had & ((take_previous(half, prev) & ~half) | (take_previous(added, prev) != added))
 
 
 def _sat_states(t, psr, plan: SignalPlan, eph, glo_eph, margin_s):

@@ -41,7 +41,7 @@ class SlipFlags:
     counts: dict[str, int]  # detections by test (an epoch can fire several)
 
 
-def _previous_valid(valid: np.ndarray) -> np.ndarray:
+def previous_valid(valid: np.ndarray) -> np.ndarray:
     """Index of the previous epoch with valid[k] True for each epoch (−1 when none), along axis 0."""
     n_e = valid.shape[0]
     idx = np.where(valid, np.arange(n_e).reshape((-1,) + (1,) * (valid.ndim - 1)), -1)
@@ -51,7 +51,7 @@ def _previous_valid(valid: np.ndarray) -> np.ndarray:
     return prev
 
 
-def _take(a: np.ndarray, prev: np.ndarray) -> np.ndarray:
+def take_previous(a: np.ndarray, prev: np.ndarray) -> np.ndarray:
     return np.take_along_axis(a, np.maximum(prev, 0), axis=0)
 
 
@@ -59,7 +59,7 @@ def detect_slips(t: np.ndarray, phase: np.ndarray, psr: np.ndarray, doppler: np.
                  wavelength_m: np.ndarray, thr: SlipThresholds, locktime: np.ndarray | None = None) -> SlipFlags:
     """Slip flags of one receiver; ``wavelength_m`` (S, F); ``locktime`` (E, S, F) s or NaN."""
     valid = np.isfinite(phase)
-    prev = _previous_valid(valid)
+    prev = previous_valid(valid)
     restart = valid & (prev < 0)
     lli_slip = valid & lli & ~restart
     slip = restart | lli
@@ -67,7 +67,7 @@ def detect_slips(t: np.ndarray, phase: np.ndarray, psr: np.ndarray, doppler: np.
     lock_slip = np.zeros(valid.shape, bool)
     if locktime is not None:
         dt = t[:, None, None] - t[np.maximum(prev, 0)]
-        lock_prev = _take(locktime, prev)
+        lock_prev = take_previous(locktime, prev)
         have = valid & (prev >= 0) & np.isfinite(locktime) & np.isfinite(lock_prev)
         lock_slip = have & ((locktime < dt - LOCK_TOLERANCE_S) | (locktime < lock_prev - LOCK_TOLERANCE_S))
     counts["locktime"] = int((lock_slip & ~slip).sum())
@@ -81,8 +81,8 @@ def detect_slips(t: np.ndarray, phase: np.ndarray, psr: np.ndarray, doppler: np.
         if not both.any():
             continue
         gf = np.where(both, lam[:, :, 0] * phase[:, :, 0] - lam[:, :, f] * phase[:, :, f], np.nan)
-        p_gf = _previous_valid(both)
-        jump = both & (p_gf >= 0) & (np.abs(gf - _take(gf, p_gf)) > thr.gf_m)
+        p_gf = previous_valid(both)
+        jump = both & (p_gf >= 0) & (np.abs(gf - take_previous(gf, p_gf)) > thr.gf_m)
         gf_slip[:, :, 0] |= jump
         gf_slip[:, :, f] |= jump
         mw_jump = _mw_jumps(phase[:, :, 0], phase[:, :, f], psr[:, :, 0], psr[:, :, f], lam[0, :, 0], lam[0, :, f],
@@ -127,11 +127,12 @@ def _mw_jumps(l1, l2, p1, p2, lam1, lam2, both, reset, thr_cycles):
 def _doppler_jumps(t, phase, doppler, valid, prev, thr: SlipThresholds):
     """Phase change against the Doppler-integrated change, epoch median removed."""
     dt = t[:, None, None] - t[np.maximum(prev, 0)]
-    ok = valid & (prev >= 0) & np.isfinite(doppler) & np.isfinite(_take(doppler, prev)) & (dt <= thr.doppler_max_gap_s)
+    d_prev = take_previous(doppler, prev)
+    ok = valid & (prev >= 0) & np.isfinite(doppler) & np.isfinite(d_prev) & (dt <= thr.doppler_max_gap_s)
     if not ok.any():
         return np.zeros(valid.shape, bool)
-    pred = -0.5 * (doppler + _take(doppler, prev)) * dt  # dL/dt = −D (RINEX sign conventions)
-    d = np.where(ok, (phase - _take(phase, prev)) - pred, np.nan)
+    pred = -0.5 * (doppler + d_prev) * dt  # dL/dt = −D (RINEX sign conventions)
+    d = np.where(ok, (phase - take_previous(phase, prev)) - pred, np.nan)
     n_ok = ok.reshape(ok.shape[0], -1).sum(axis=1)
     med = np.zeros(ok.shape[0])
     has = n_ok > 0
