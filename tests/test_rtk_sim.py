@@ -67,3 +67,17 @@ def test_fixed_and_float_consistency(drive):
     assert np.mean(nees_fixed > 11.34) < 0.01  # χ²(3) 99 % quantile: hardly any fixed epoch beyond it
     rms = np.sqrt(np.mean(d**2, axis=0))
     assert np.all(rms < 0.005), rms
+
+
+def test_code_outlier_is_given_no_weight_and_said():
+    pair = simulated_pair(duration_s=60.0, n_slips=0, seed=3)
+    obs = pair.rover_obs
+    row = int(np.flatnonzero((obs["epoch"] == 30) & (obs["system"] == SYSTEMS["GPS"]))[0])
+    obs["psr"] = obs["psr"].copy()
+    obs["psr"][row] += 300.0  # a 300 m pseudorange error
+    res = run_rtk(obs, pair.rover_epochs, pair.base_obs, pair.base_epochs, pair.r_base_e, pair.eph, pair.glo_eph,
+                  RtkSettings(systems=SYSTEMS_4))
+    assert res.counts["code_outliers"] >= 1
+    assert any("code measurements beyond rtk.reject_sigma" in w for w in res.warnings)
+    err = np.linalg.norm(res.r_e - pair.r_true_e, axis=1)
+    assert np.all(err[30:] < 0.05) and res.columns["status"][30] == 1

@@ -232,7 +232,7 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     n_imprecise = 0
     resets = np.zeros((n_e, n_s, N_SLOTS), bool)
     used = np.zeros((n_e, n_s, N_SLOTS), bool)
-    n_too_old = n_no_data = 0
+    n_too_old = n_no_data = n_code_outliers = 0
     for k in range(n_e):
         b = int(bidx[k])
         if b < 0 or not kf.pos_init:
@@ -323,6 +323,11 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
                 kf.reset_amb(kf.amb(s_m, f_m), (sd_phase0[s_m, f_m] - sd_code0[s_m, f_m]) / lam[s_m, f_m],
                              cfg.sigma_amb0_cycles)
             slip_counts["innovation"] = slip_counts.get("innovation", 0) + int((bad & dd.phase).sum())
+            code_bad = np.flatnonzero(bad & ~dd.phase)  # a code outlier: its row kept but given no weight
+            if len(code_bad):
+                dd.R[code_bad, code_bad] += 1e12
+                em._last = None
+                n_code_outliers += len(code_bad)
         kf.update(idx, em.residuals)
         xs, Ps = kf.x[idx].copy(), kf.P[np.ix_(idx, idx)].copy()
         x_hist = [*x_hist[-1:], (float(t_r[k]), xs[:3].copy())]
@@ -360,10 +365,14 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     counts = {"epochs": n_e, "fixed": int((status == Q_FIX).sum()), "float": int((status == Q_FLOAT).sum()),
               "dgps": int((status == Q_DGPS).sum()), "single": int((status == Q_SINGLE).sum()),
               "none": int((status == 0).sum()), "base_too_old": int(n_too_old),
-              "fixed_imprecise": int(n_imprecise), "too_few_common": int(n_no_data)}
+              "fixed_imprecise": int(n_imprecise), "too_few_common": int(n_no_data),
+              "code_outliers": int(n_code_outliers)}
     if n_too_old:
         warnings.append(f"{n_too_old} rover epochs without base observations within rtk.max_age_s = "
                         f"{cfg.max_age_s:g} s: single-point positions (status 5) or none")
+    if n_code_outliers:
+        warnings.append(f"{n_code_outliers} double-differenced code measurements beyond rtk.reject_sigma = "
+                        f"{cfg.reject_sigma:g} σ of their prediction were given no weight")
     if n_no_data:
         warnings.append(f"{n_no_data} rover epochs with a base epoch but fewer than two common satellites of a "
                         f"system (or no SPP to start from): single-point positions (status 5) or none")
