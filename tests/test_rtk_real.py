@@ -50,7 +50,7 @@ def test_geonet_kinematic_l1_l2(geonet_l1l2):
     assert fixed.sum() >= 119  # of 120: RTKLIB outputs 115 (it drops the 5 epochs with tags > 5 ms apart)
     rms = np.sqrt(np.mean(_enu_mm(res.r_e[fixed], R_STATIC_0759) ** 2, axis=0))
     assert rms[1] <= 5.0 and rms[2] <= 11.0, rms
-    assert rms[0] <= 3.5, rms  # the 3 mm east target is checked (and not met) by the xfail test below
+    assert rms[0] <= 3.5, rms  # the 3 mm east target: the strict xfail test below (3.05 mm)
     # tags up to 9 ms apart: each receiver is modelled at its own tag; the epochs RTKLIB drops (> 5 ms) are fixed
     age = res.columns["age_s"]
     assert np.all(age < 0.011) and (age > 0.005).sum() >= 5 and np.all(st[age > 0.005] == 1)
@@ -62,8 +62,8 @@ def test_geonet_kinematic_l1_l2(geonet_l1l2):
     assert np.mean(np.sum((d / sig) ** 2, axis=1)) < 16.27
 
 
-@pytest.mark.xfail(strict=True, reason="GEONET kinematic L1+L2 east RMS 3.1 mm against the 3 mm target "
-                   "(RTKLIB's 2.9 mm is over its 115 epochs; ours over those: 3.1 mm)")
+@pytest.mark.xfail(strict=True, reason="GEONET kinematic L1+L2 east RMS 3.05 mm against the 3 mm target "
+                   "(RTKLIB 2.4.2 p13 on the same data and mask: 3.10 mm over its 114 fixed epochs)")
 def test_geonet_kinematic_east_rms_target(geonet_l1l2):
     fixed = geonet_l1l2.columns["status"] == 1
     rms = np.sqrt(np.mean(_enu_mm(geonet_l1l2.r_e[fixed], R_STATIC_0759) ** 2, axis=0))
