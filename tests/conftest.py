@@ -1,4 +1,5 @@
-"""Shared fixtures: the real logs under ../shared/data (tests skip with a reason when absent)."""
+"""Shared fixtures: the real logs under ../shared/data, or $INSGNSS_SHARED_DATA (a git worktree elsewhere);
+tests skip with a reason when absent."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-# ../shared/data beside the checkout; INSGNSS_SHARED_DATA names it for a checkout elsewhere (a git worktree)
-SHARED_DATA = Path(os.environ.get("INSGNSS_SHARED_DATA", ROOT / ".." / "shared" / "data")).resolve()
+# INSGNSS_SHARED_DATA: the folder when the checkout is not beside ../shared (a git worktree elsewhere)
+SHARED_DATA = Path(os.environ.get("INSGNSS_SHARED_DATA") or (ROOT / ".." / "shared" / "data")).resolve()
 
 
 def shared_file(rel: str) -> Path:
