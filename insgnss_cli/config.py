@@ -344,9 +344,10 @@ class RtkCfg(_Strict):
     mode: Literal["kinematic", "static"] = Field("kinematic", description=(
         "Rover dynamics: kinematic (random-walk position moved by the velocity of its last two positions) or "
         "static (one position for the whole run); insgnss rtk --mode overrides it. Example: kinematic"))
-    frequencies: Literal["l1", "l1+l2", "l1+l5", "l1+l2+l5"] = Field("l1+l2", description=(
-        "Carrier slots used: L1/E1/B1I, L2/E5b/B2I, L5/E5a/B2a; rover and base must track the same signal code in "
-        "a slot (L2C against L2P is refused with a warning). Example: l1+l2"))
+    frequencies: Literal["l1", "l1+l2", "l1+l5", "l1+l2+l5"] = Field("l1+l2+l5", description=(
+        "Carrier slots used: L1/E1/B1I, L2/E5b/B2I, L5/E5a/B2a (default: every one tracked by both receivers); "
+        "rover and base must track the same signal code in a slot (L2C against L2P is refused with a warning). "
+        "Example: l1+l2"))
     systems: list[GnssSystemName] = Field(["GPS", "GALILEO", "BEIDOU", "QZSS"], description=(
         "Systems used; double differences are formed within each system (GLONASS float-only). Example: [GPS, "
         "GALILEO]"))
@@ -421,6 +422,9 @@ class RtkCfg(_Strict):
         "Cycle slip: phase change minus the Doppler-integrated change (epoch median removed), cycles. Example: 5"))
     slip_doppler_max_gap_s: float = Field(2.0, gt=0, description=(
         "Longest epoch gap over which the Doppler slip test is applied, s. Example: 2"))
+    slip_noise_sigmas: float = Field(6.0, gt=0, description=(
+        "The geometry-free, Melbourne–Wübbena and Doppler thresholds are raised per satellite to this many robust "
+        "σ of their test quantity over the series (noisy code or phase). Example: 6"))
     base_check_m: float | None = Field(30.0, gt=0, description=(
         "Refuse a base position farther than this from the base's own single-point solution (median), m; null "
         "turns the check off. Example: 30"))
@@ -449,7 +453,7 @@ class RtkCfg(_Strict):
             ar=ArSettings(self.ratio_threshold, self.min_success_rate, self.min_fix_ambiguities, self.partial_ar,
                           self.partial_ar_max_drops, self.fix_guard_p, self.fix_guard_sigma),
             slips=SlipThresholds(self.slip_gf_m, self.slip_mw_cycles, self.slip_doppler_cycles,
-                                 self.slip_doppler_max_gap_s),
+                                 self.slip_doppler_max_gap_s, self.slip_noise_sigmas),
             base_check_m=self.base_check_m)
 
 

@@ -41,7 +41,7 @@ class RtkSettings:
     """Engine settings in SI (``config.RtkCfg.settings()`` makes them from the rtk: section)."""
 
     mode: str = "kinematic"
-    frequencies: str = "l1+l2"
+    frequencies: str = "l1+l2+l5"
     systems: tuple[int, ...] = (SYSTEMS["GPS"], SYSTEMS["GALILEO"], SYSTEMS["BEIDOU"], SYSTEMS["QZSS"])
     elevation_mask_rad: float = float(np.deg2rad(10.0))
     ar_elevation_mask_rad: float = float(np.deg2rad(15.0))

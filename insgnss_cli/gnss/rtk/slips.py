@@ -15,6 +15,11 @@ A slip is flagged at epoch k for (satellite, slot) when any of these fires:
   ``doppler_cycles`` after removing the epoch's median over satellites (the receiver clock's
   common drift), over gaps up to ``doppler_max_gap_s``.
 
+Each of the last three thresholds is raised, per satellite and receiver, to ``noise_sigmas`` times
+the robust σ (1.4826 × median absolute deviation) of its test quantity over the whole series
+(epoch-to-epoch changes for the geometry-free and Doppler tests, MW changes / √2): a noisy code or
+phase (a low-cost receiver, multipath) would otherwise fire the fixed thresholds every few epochs.
+
 Half-cycle flags (RINEX LLI bit 1) are not slips; the engine keeps those ambiguities float.
 """
 
@@ -33,6 +38,7 @@ class SlipThresholds:
     mw_cycles: float = 5.0
     doppler_cycles: float = 5.0
     doppler_max_gap_s: float = 2.0
+    noise_sigmas: float = 6.0
 
 
 @dataclass
@@ -53,6 +59,22 @@ def previous_valid(valid: np.ndarray) -> np.ndarray:
 
 def take_previous(a: np.ndarray, prev: np.ndarray) -> np.ndarray:
     return np.take_along_axis(a, np.maximum(prev, 0), axis=0)
+
+
+def robust_sigma(x: np.ndarray) -> np.ndarray:
+    """1.4826 × median |x − median x| along axis 0, NaNs ignored (NaN where no value)."""
+    ok = np.isfinite(x).any(axis=0)
+    out = np.full(x.shape[1:], np.nan)
+    if ok.any():
+        xs = x[:, ok]
+        med = np.nanmedian(xs, axis=0)
+        out[ok] = 1.4826 * np.nanmedian(np.abs(xs - med), axis=0)
+    return out
+
+
+def _threshold(fixed: float, x: np.ndarray, k: float) -> np.ndarray:
+    """max(fixed, k × robust σ of x) per column (the fixed value where σ is unknown)."""
+    return np.fmax(fixed, k * robust_sigma(x))
 
 
 def detect_slips(t: np.ndarray, phase: np.ndarray, psr: np.ndarray, doppler: np.ndarray, lli: np.ndarray,
@@ -82,11 +104,12 @@ def detect_slips(t: np.ndarray, phase: np.ndarray, psr: np.ndarray, doppler: np.
             continue
         gf = np.where(both, lam[:, :, 0] * phase[:, :, 0] - lam[:, :, f] * phase[:, :, f], np.nan)
         p_gf = previous_valid(both)
-        jump = both & (p_gf >= 0) & (np.abs(gf - take_previous(gf, p_gf)) > thr.gf_m)
+        d_gf = np.where(both & (p_gf >= 0), gf - take_previous(gf, p_gf), np.nan)
+        jump = np.abs(d_gf) > _threshold(thr.gf_m, d_gf, thr.noise_sigmas)
         gf_slip[:, :, 0] |= jump
         gf_slip[:, :, f] |= jump
         mw_jump = _mw_jumps(phase[:, :, 0], phase[:, :, f], psr[:, :, 0], psr[:, :, f], lam[0, :, 0], lam[0, :, f],
-                            both, slip[:, :, 0] | slip[:, :, f] | jump, thr.mw_cycles)
+                            both, slip[:, :, 0] | slip[:, :, f] | jump, thr)
         mw_slip[:, :, 0] |= mw_jump
         mw_slip[:, :, f] |= mw_jump
     counts["geometry_free"] = int((gf_slip & ~slip).sum())
@@ -98,18 +121,21 @@ def detect_slips(t: np.ndarray, phase: np.ndarray, psr: np.ndarray, doppler: np.
     return SlipFlags(slip, counts)
 
 
-def _mw_jumps(l1, l2, p1, p2, lam1, lam2, both, reset, thr_cycles):
+def _mw_jumps(l1, l2, p1, p2, lam1, lam2, both, reset, thr: SlipThresholds):
     """Melbourne–Wübbena test, in wide-lane cycles: MW = (L1 − L2) − (f1·P1 + f2·P2)/(f1 + f2)/λ_WL
     with λ_WL = c/(f1 − f2) (here f = 1/λ in cycles per metre), compared with the running mean of
     its arc (restarted at the other slips and at its own)."""
     f1, f2 = 1.0 / lam1, 1.0 / lam2  # cycles per metre ∝ frequency
     lam_wl = 1.0 / (f1 - f2)
     mw = (l1 - l2) - (f1 * p1 + f2 * p2) / (f1 + f2) / lam_wl
+    ok_all = both & np.isfinite(mw)
+    prev = previous_valid(ok_all)
+    d_mw = np.where(ok_all & (prev >= 0), mw - take_previous(np.where(ok_all, mw, np.nan), prev), np.nan)
+    thr_cycles = _threshold(thr.mw_cycles, d_mw / np.sqrt(2.0), thr.noise_sigmas)  # (S,)
     n_e, n_s = l1.shape
     mean = np.zeros(n_s)
     count = np.zeros(n_s)
     out = np.zeros((n_e, n_s), bool)
-    ok_all = both & np.isfinite(mw)
     for k in range(n_e):
         ok = ok_all[k]
         r = ok & reset[k]
@@ -137,4 +163,5 @@ def _doppler_jumps(t, phase, doppler, valid, prev, thr: SlipThresholds):
     med = np.zeros(ok.shape[0])
     has = n_ok > 0
     med[has] = np.nanmedian(d.reshape(ok.shape[0], -1)[has], axis=1)
-    return ok & (np.abs(d - med[:, None, None]) > thr.doppler_cycles)
+    dev = d - med[:, None, None]
+    return ok & (np.abs(dev) > _threshold(thr.doppler_cycles, dev, thr.noise_sigmas))
