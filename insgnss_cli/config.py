@@ -388,9 +388,11 @@ class RtkCfg(_Strict):
         "When the full set fails, drop the lowest-elevation ambiguities one by one and try again. Example: true"))
     partial_ar_max_drops: int = Field(8, ge=0, description=(
         "Most ambiguities partial AR drops before giving up the epoch. Example: 8"))
-    fix_guard_p: float = Field(1e-4, gt=0, lt=1, description=(
+    fix_guard_p: float = Field(1e-10, gt=0, lt=1, description=(
         "Wrong-fix guard: a fix whose ambiguity residual (â − ǎ)ᵀQ⁻¹(â − ǎ) exceeds the χ² quantile of this "
-        "tail probability (its jump from the float solution) is refused. Example: 1e-4"))
+        "tail probability (its jump from the float solution) is refused; small, because the float covariance "
+        "ignores time-correlated multipath and ionosphere (1e-4 refused 60 % of the right fixes of a simulated "
+        "10 km drive). Example: 1e-10"))
     fix_guard_sigma: float = Field(4.0, gt=0, description=(
         "Wrong-fix guard: a fix leaving a DD phase residual beyond this many σ is refused. Example: 4"))
     fix_and_hold: bool = Field(True, description=(

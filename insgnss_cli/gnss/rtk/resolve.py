@@ -34,7 +34,7 @@ class ArSettings:
     min_ambiguities: int = 4
     partial: bool = True
     max_drops: int = 8
-    guard_p: float = 1e-4
+    guard_p: float = 1e-10
     guard_sigma: float = 4.0
 
 
