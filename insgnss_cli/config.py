@@ -244,10 +244,11 @@ class VisibilityWindow(_Strict):
 
 
 class GnssCfg(_Strict):
-    source: Literal["bestpos", "spp", "text"] = Field("bestpos", description=(
+    source: Literal["bestpos", "spp", "text", "rtk"] = Field("bestpos", description=(
         "LC position/velocity source: bestpos (the receiver's BESTPOS/BESTVEL or NAV-PVT in /gnss/pos), spp (this"
-        " project's single-point solution of /gnss/obs) or text (a converted RTKLIB/KF-GINS solution). Example: "
-        "spp"))
+        " project's single-point solution of /gnss/obs), text (a converted RTKLIB/KF-GINS solution) or rtk (the "
+        "carrier-phase solution against the trial's base: its /gnss/rtk when made with this config's rtk: "
+        "settings, else computed; fixed and float epochs with their σ's, position only). Example: spp"))
     # Raw observations (TC, and the SPP of source = spp): the systems used (default: every system
     # of GPS/GLONASS/GALILEO/BEIDOU/QZSS with observations and an ephemeris; SBAS never) and the
     # code signal per system (RINEX 3 code, default gnss.signals.DEFAULT_SIGNAL; when a system's
@@ -348,6 +349,128 @@ class GnssCfg(_Strict):
                 if b <= a:
                     raise ValueError(f"outage [{a}, {b}] ends before it starts")
         return v
+
+
+class RtkCfg(_Strict):
+    """Carrier-phase relative positioning (``insgnss rtk``; gnss.source: rtk). GPS, Galileo, BeiDou and
+    QZSS ambiguities are fixed; GLONASS is used float-only (no inter-frequency bias calibration)."""
+
+    mode: Literal["kinematic", "static"] = Field("kinematic", description=(
+        "Rover dynamics: kinematic (random-walk position moved by the velocity of its last two positions) or "
+        "static (one position for the whole run); insgnss rtk --mode overrides it. Example: kinematic"))
+    frequencies: Literal["l1", "l1+l2", "l1+l5", "l1+l2+l5"] = Field("l1+l2+l5", description=(
+        "Carrier slots used: L1/E1/B1I, L2/E5b/B2I, L5/E5a/B2a (default: every one tracked by both receivers); "
+        "rover and base must track the same signal code in a slot (L2C against L2P is refused with a warning). "
+        "Example: l1+l2"))
+    systems: list[GnssSystemName] = Field(["GPS", "GALILEO", "BEIDOU", "QZSS"], description=(
+        "Systems used; double differences are formed within each system (GLONASS float-only). Example: [GPS, "
+        "GALILEO]"))
+    elevation_mask_deg: float = Field(10.0, ge=0, lt=90, description=(
+        "Elevation mask (at the base), degrees. Example: 15"))
+    ar_elevation_mask_deg: float = Field(15.0, ge=0, lt=90, description=(
+        "Ambiguities of satellites below this elevation stay float (used, not fixed; RTKLIB pos2-arelmask), "
+        "degrees. Example: 15"))
+    max_age_s: float = Field(30.0, gt=0, description=(
+        "Largest time between a rover epoch and the base epoch used with it (age of corrections), s; rover epochs "
+        "without a base epoch this close fall back to single-point positions (status 5), counted. Example: 30"))
+    sigma_phase_m: float = Field(0.003, gt=0, description=(
+        "Phase σ per receiver, constant part a of σ² = a² + b²/sin²(el), m. Example: 0.003"))
+    sigma_phase_el_m: float = Field(0.003, ge=0, description=(
+        "Phase σ per receiver, elevation part b of σ² = a² + b²/sin²(el), m. Example: 0.003"))
+    sigma_phase_baseline_m_per_10km: float = Field(0.005, ge=0, description=(
+        "Phase σ per receiver growing with the baseline (residual ionosphere and troposphere), m per 10 km, added "
+        "in quadrature (RTKLIB stats-errphasebl). Example: 0.005"))
+    code_phase_ratio: float = Field(100.0, gt=0, description=(
+        "Code σ over phase σ (RTKLIB stats-errratio). Example: 100"))
+    sigma_ambiguity_init_cycles: float = Field(30.0, gt=0, description=(
+        "Initial σ of a new single-differenced ambiguity, cycles. Example: 30"))
+    ambiguity_noise_cycles_rt_s: float = Field(1e-4, ge=0, description=(
+        "Random walk of the float ambiguities, cycles/√s. Example: 1e-4"))
+    position_noise_m_rt_s: float = Field(10.0, ge=0, description=(
+        "Kinematic rover: random walk of the position about its constant-velocity prediction, m/√s per axis. "
+        "Example: 10"))
+    initial_position_sigma_m: float = Field(30.0, gt=0, description=(
+        "σ per axis of the first position (the rover's SPP), m. Example: 30"))
+    ratio_threshold: float = Field(3.0, ge=1, description=(
+        "Ratio test: second-best over best squared norm of the LAMBDA candidates must reach this. Example: 3"))
+    min_success_rate: float = Field(0.99, ge=0, lt=1, description=(
+        "Smallest bootstrapped success rate of the decorrelated ambiguities for a fix (Teunissen 1998). "
+        "Example: 0.99"))
+    min_fix_ambiguities: int = Field(4, ge=1, description=(
+        "Fewest double-differenced ambiguities in a fixed set (full or partial). Example: 4"))
+    partial_ar: bool = Field(True, description=(
+        "When the full set fails, drop the lowest-elevation ambiguities one by one and try again. Example: true"))
+    partial_ar_max_drops: int = Field(8, ge=0, description=(
+        "Most ambiguities partial AR drops before giving up the epoch. Example: 8"))
+    fix_guard_p: float = Field(1e-10, gt=0, lt=1, description=(
+        "Wrong-fix guard: a fix whose ambiguity residual (â − ǎ)ᵀQ⁻¹(â − ǎ) exceeds the χ² quantile of this "
+        "tail probability (its jump from the float solution) is refused; small, because the float covariance "
+        "ignores time-correlated multipath and ionosphere (1e-4 refused 60 % of the right fixes of a simulated "
+        "10 km drive). Example: 1e-10"))
+    fix_guard_sigma: float = Field(4.0, gt=0, description=(
+        "Wrong-fix guard: a fix leaving a DD phase residual beyond this many σ is refused. Example: 4"))
+    fix_and_hold: bool = Field(True, description=(
+        "Feed fixed ambiguities back into the float filter (σ hold_sigma_cycles). Example: true"))
+    hold_sigma_cycles: float = Field(0.03, gt=0, description=(
+        "σ of the fix-and-hold pseudo-measurements, cycles. Example: 0.03"))
+    fix_max_sigma_m: float = Field(0.05, gt=0, description=(
+        "A validated fix whose position σ (3D) is above this is output as float (a partial set that fixes too "
+        "little), though held, m. Example: 0.05"))
+    iono_estimate_above_km: float | None = Field(5.0, ge=0, description=(
+        "Estimate a single-differenced slant ionosphere per satellite (random walk) when the baseline is longer "
+        "than this, km; null: never (the ionosphere is left to cancel). Example: 5"))
+    iono_sigma_m_per_10km: float = Field(0.03, gt=0, description=(
+        "Initial σ of a satellite's single-differenced ionosphere (at its L1/E1/B1 carrier), m per 10 km of "
+        "baseline (at least 1 mm). Example: 0.03"))
+    iono_noise_m_rt_s_per_10km: float = Field(2e-4, ge=0, description=(
+        "Random walk of the single-differenced ionosphere, m/√s per 10 km of baseline. Example: 2e-4"))
+    reject_sigma: float = Field(30.0, gt=0, description=(
+        "A DD phase innovation beyond this many σ of its prediction resets that ambiguity (a slip the tests "
+        "missed). Example: 30"))
+    max_gap_s: float = Field(120.0, gt=0, description=(
+        "A phase arc interrupted longer than this restarts its ambiguity, s. Example: 120"))
+    slip_gf_m: float = Field(0.05, gt=0, description=(
+        "Cycle slip: jump of the geometry-free phase combination between epochs, m. Example: 0.05"))
+    slip_mw_cycles: float = Field(5.0, gt=0, description=(
+        "Cycle slip: departure of the Melbourne–Wübbena combination from its arc mean, wide-lane cycles. "
+        "Example: 5"))
+    slip_doppler_cycles: float = Field(5.0, gt=0, description=(
+        "Cycle slip: phase change minus the Doppler-integrated change (epoch median removed), cycles. Example: 5"))
+    slip_doppler_max_gap_s: float = Field(2.0, gt=0, description=(
+        "Longest epoch gap over which the Doppler slip test is applied, s. Example: 2"))
+    slip_noise_sigmas: float = Field(6.0, gt=0, description=(
+        "The geometry-free, Melbourne–Wübbena and Doppler thresholds are raised per satellite to this many robust "
+        "σ of their test quantity over the series (noisy code or phase). Example: 6"))
+    base_check_m: float | None = Field(30.0, gt=0, description=(
+        "Refuse a base position farther than this from the base's own single-point solution (median), m; null "
+        "turns the check off. Example: 30"))
+
+    def settings(self, mode: str | None = None):
+        """The engine's SI settings (``gnss.rtk.engine.RtkSettings``)."""
+        from insgnss_cli.gnss.rtk.engine import RtkSettings
+        from insgnss_cli.gnss.rtk.resolve import ArSettings
+        from insgnss_cli.gnss.rtk.slips import SlipThresholds
+        from insgnss_cli.schema import SYSTEMS
+
+        return RtkSettings(
+            mode=mode or self.mode, frequencies=self.frequencies, systems=tuple(SYSTEMS[x] for x in self.systems),
+            elevation_mask_rad=math.radians(self.elevation_mask_deg),
+            ar_elevation_mask_rad=math.radians(self.ar_elevation_mask_deg), max_age_s=self.max_age_s,
+            sigma_phase_m=self.sigma_phase_m, sigma_phase_el_m=self.sigma_phase_el_m,
+            sigma_phase_baseline_m_per_10km=self.sigma_phase_baseline_m_per_10km,
+            code_phase_ratio=self.code_phase_ratio, sigma_amb0_cycles=self.sigma_ambiguity_init_cycles,
+            q_amb_cycles_rt_s=self.ambiguity_noise_cycles_rt_s, q_pos_m_rt_s=self.position_noise_m_rt_s,
+            sigma_pos0_m=self.initial_position_sigma_m, reject_sigma=self.reject_sigma, max_gap_s=self.max_gap_s,
+            fix_and_hold=self.fix_and_hold, hold_sigma_cycles=self.hold_sigma_cycles,
+            fix_max_sigma_m=self.fix_max_sigma_m,
+            iono_estimate_above_m=None if self.iono_estimate_above_km is None else self.iono_estimate_above_km * 1e3,
+            iono_sigma_m_per_10km=self.iono_sigma_m_per_10km,
+            iono_noise_m_rt_s_per_10km=self.iono_noise_m_rt_s_per_10km,
+            ar=ArSettings(self.ratio_threshold, self.min_success_rate, self.min_fix_ambiguities, self.partial_ar,
+                          self.partial_ar_max_drops, self.fix_guard_p, self.fix_guard_sigma),
+            slips=SlipThresholds(self.slip_gf_m, self.slip_mw_cycles, self.slip_doppler_cycles,
+                                 self.slip_doppler_max_gap_s, self.slip_noise_sigmas),
+            base_check_m=self.base_check_m)
 
 
 class AlignmentCfg(_Strict):
@@ -514,6 +637,8 @@ class Config(_Strict):
     smoother: SmootherCfg = Field(default_factory=SmootherCfg, description="Forward-backward smoothing")
     processing: ProcessingCfg = Field(default_factory=ProcessingCfg, description=(
         "Start and end time of processing (data outside is cut before the filter)"))
+    rtk: RtkCfg = Field(default_factory=RtkCfg, description=(
+        "Carrier-phase RTK/PPK against a base station (insgnss rtk)"))
     compare: dict[str, list[Any]] | None = Field(None, description=(
         "insgnss compare only: a matrix of dotted config keys and their values, every combination is run. "
         "Example: {filter.kind: [ekf, ukf]}"))

@@ -10,11 +10,12 @@ import sys
 
 from insgnss_cli.commands.app import app, err_console
 from insgnss_cli.commands.inputs_cli import convert, info, simulate, spp
+from insgnss_cli.commands.rtk_cli import rtk
 from insgnss_cli.commands.runs_cli import compare, process, score, sweep_alpha
 from insgnss_cli.commands.tools_cli import allan, calibrate, export
 from insgnss_cli.errors import InputError
 
-for _name, _command in (("convert", convert), ("info", info), ("spp", spp), ("simulate", simulate),
+for _name, _command in (("convert", convert), ("info", info), ("spp", spp), ("rtk", rtk), ("simulate", simulate),
                         ("process", process), ("sweep-alpha", sweep_alpha), ("compare", compare), ("score", score),
                         ("allan", allan), ("calibrate", calibrate), ("export", export)):
     app.command(_name)(_command)
@@ -36,6 +37,7 @@ def _os_error_message(exc: OSError) -> str:
                 exc.errno or -1, exc.strerror or str(exc) or type(exc).__name__)
     name = exc.filename if exc.filename is not None else None
     return f"{name}: {what}" if name else what
+
 
 
 def main() -> None:
