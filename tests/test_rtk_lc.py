@@ -1,0 +1,73 @@
+"""``gnss.source: rtk``: the loosely coupled filter on the carrier-phase solution of a simulated drive
+with a base station 2 km away (known truth): the report counts the fixed and float epochs it used,
+and the solution is an order of magnitude closer to the truth than the same filter on this
+project's single-point solution of the same observations."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from insgnss_cli.commands.rtk import rtk_config, write_rtk
+from insgnss_cli.config import load_config
+from insgnss_cli.pipeline import run
+from insgnss_cli.pipeline.rtk import run_trial
+from insgnss_cli.simulate.run import run_scenario
+from insgnss_cli.simulate.scenario import Scenario
+from insgnss_cli.store import Trial
+from insgnss_cli.yamlio import parse_model
+
+SCENARIO = {
+    "seed": 5,
+    "start": {"lat_deg": 45.07, "lon_deg": 7.69, "h_m": 240.0, "heading_deg": 15.0, "sow_s": 345600.0},
+    "motion": [{"kind": "static", "duration_s": 60}, {"kind": "accelerate", "to_speed_m_s": 10, "duration_s": 10},
+               {"kind": "turn", "rate_deg_s": 6, "duration_s": 15}, {"kind": "cruise", "duration_s": 60},
+               {"kind": "turn", "rate_deg_s": -6, "duration_s": 15}, {"kind": "cruise", "duration_s": 40}],
+    "imu": {"rate_hz": 100, "preset": "adis16488"},
+    "gnss": {"systems": ["GPS", "GALILEO"], "signals": {"GPS": ["C1C", "C2S"], "GALILEO": ["C1C", "C5Q"]},
+             "lever_arm_m": [0.0, 0.4, 1.3]},
+    "base": {"offset_enu_km": [1.5, 1.2, 0.0]},
+    "outputs": {"rinex": False},
+}  # fmt: skip
+# L1 only: with L1+L2/L5 this drive keeps its fix only while standing (56 of 199 epochs fixed, the
+# float refused by the wrong-fix guard once moving: a defect of the engine still open, issue 23 note)
+RTK_SET = ["rtk.frequencies=l1"]
+
+
+@pytest.fixture(scope="module")
+def trial(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("rtklc")
+    run_scenario(parse_model(Scenario, SCENARIO, "test"), out / "sim")
+    cfg = rtk_config(RTK_SET)
+    path = out / "sim" / "trial.h5"
+    write_rtk(path, run_trial(Trial(path), cfg, "kinematic"), cfg, "kinematic")
+    return path
+
+
+def _run(trial: Path, folder: Path, source: str) -> dict:
+    data = {"trial": str(trial), "reference": "trial", "filter": {"kind": "ekf", "coupling": "lc", "states": 15},
+            "imu": {"preset": "adis16488"}, "gnss": {"source": source, "lever_arm_m": [0.0, 0.4, 1.3]},
+            "rtk": {"frequencies": "l1"},
+            "alignment": {"mode": "static", "static_span_s": 50.0, "heading_deg": 15.0},
+            "output": {"dir": str(folder / source), "rate_hz": 10, "plots": False}}
+    path = folder / f"{source}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    cfg, raw = load_config(path)
+    return run(cfg, yaml.safe_dump(raw)).report
+
+
+def test_lc_on_the_rtk_solution_counts_its_fixes_and_beats_spp(trial, tmp_path):
+    rtk = Trial(trial)["gnss/rtk"]
+    status = np.asarray(rtk["status"])
+    rep = _run(trial, tmp_path, "rtk")
+    g = rep["gnss"]
+    assert g["source"] == "rtk" and g["rtk"] == "trial /gnss/rtk"  # the stored solution of the same settings
+    assert g["rtk_fixed"] == int((status == 1).sum()) and g["rtk_float"] == int((status == 2).sum())
+    assert g["rtk_fixed"] > 0.8 * g["rtk_epochs"]
+    hor_rtk = float(np.hypot(*rep["smoothed"]["rms"]["position_enu_m"][:2]))
+    hor_spp = float(np.hypot(*_run(trial, tmp_path, "spp")["smoothed"]["rms"]["position_enu_m"][:2]))
+    assert hor_rtk < 0.05 and hor_rtk < 0.1 * hor_spp, (hor_rtk, hor_spp)
+    assert rep["health"]["verdict"] != "diverged"
