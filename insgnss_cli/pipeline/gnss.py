@@ -22,7 +22,6 @@ from insgnss_cli.gnss import corrections as corr
 from insgnss_cli.nav.earth import C_e_l, geodetic_to_ecef
 from insgnss_cli.pipeline.observations import gnss_choice, process_spp, selected_observations
 from insgnss_cli.pipeline.reference import reference_datum_offset
-from insgnss_cli.pipeline.rtk import rtk_lc_columns
 from insgnss_cli.schema import SYSTEM_NAMES
 from insgnss_cli.store import Trial
 
@@ -51,7 +50,9 @@ def gnss_measurements(trial: Trial, cfg: Config, t0: float, span_s: float,
         t, lat, lon, h = sol["t"][ok], sol["lat"][ok], sol["lon"][ok], sol["h"][ok]
         sig, v_enu, sig_v = sol["sigma_enu"][ok], sol["v_enu"][ok], sol["sigma_v_enu"][ok]
         nsats = sol["n_used"][ok]
-    elif source == "rtk":  # carrier-phase positions (pipeline/rtk.py); no velocity: position-only updates
+    elif source == "rtk":  # carrier-phase positions; no velocity: position-only updates
+        from insgnss_cli.pipeline.rtk import rtk_lc_columns  # the engine only for this source (memory, start-up)
+
         sol, selection_info = rtk_lc_columns(trial, cfg.rtk)
         t, lat, lon, h, sig = sol["t"], sol["lat"], sol["lon"], sol["h"], sol["sigma_enu"]
         v_enu, sig_v, nsats = sol["v_enu"], sol["sigma_v_enu"], sol["n_used"]
