@@ -407,6 +407,11 @@ class RtkCfg(_Strict):
         "tail probability (its jump from the float solution) is refused; small, because the float covariance "
         "ignores time-correlated multipath and ionosphere (1e-4 refused 60 % of the right fixes of a simulated "
         "10 km drive). Example: 1e-10"))
+    fix_guard_floor_cycles: float = Field(0.03, ge=0, description=(
+        "Wrong-fix guard: σ added to each ambiguity of the jump test, cycles — the float after fix-and-hold "
+        "believes the held ambiguities to a few thousandths of a cycle, and unmodelled carrier multipath of a "
+        "few mm then grew the test's χ² along a drive until every right fix was refused (0: the float "
+        "covariance alone). Example: 0.03"))
     fix_guard_sigma: float = Field(4.0, gt=0, description=(
         "Wrong-fix guard: a fix leaving a DD phase residual beyond this many σ is refused. Example: 4"))
     fix_and_hold: bool = Field(True, description=(
@@ -467,7 +472,8 @@ class RtkCfg(_Strict):
             iono_sigma_m_per_10km=self.iono_sigma_m_per_10km,
             iono_noise_m_rt_s_per_10km=self.iono_noise_m_rt_s_per_10km,
             ar=ArSettings(self.ratio_threshold, self.min_success_rate, self.min_fix_ambiguities, self.partial_ar,
-                          self.partial_ar_max_drops, self.fix_guard_p, self.fix_guard_sigma),
+                          self.partial_ar_max_drops, self.fix_guard_p, self.fix_guard_sigma,
+                          self.fix_guard_floor_cycles),
             slips=SlipThresholds(self.slip_gf_m, self.slip_mw_cycles, self.slip_doppler_cycles,
                                  self.slip_doppler_max_gap_s, self.slip_noise_sigmas),
             base_check_m=self.base_check_m)

@@ -7,12 +7,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 import yaml
 
 from insgnss_cli.commands.rtk import rtk_config, write_rtk
 from insgnss_cli.config import load_config
+from insgnss_cli.nav.earth import geodetic_to_ecef
+from insgnss_cli.nav.frames import quat_to_dcm
 from insgnss_cli.pipeline import run
 from insgnss_cli.pipeline.rtk import run_trial
 from insgnss_cli.simulate.run import run_scenario
@@ -32,9 +35,7 @@ SCENARIO = {
     "base": {"offset_enu_km": [1.5, 1.2, 0.0]},
     "outputs": {"rinex": False},
 }  # fmt: skip
-# L1 only: with L1+L2/L5 this drive keeps its fix only while standing (56 of 199 epochs fixed, the
-# float refused by the wrong-fix guard once moving: a defect of the engine still open, issue 23 note)
-RTK_SET = ["rtk.frequencies=l1"]
+RTK_SET: list[str] = []  # the defaults: every frequency (L1 + L2C, E1 + E5a)
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +51,6 @@ def trial(tmp_path_factory) -> Path:
 def _run(trial: Path, folder: Path, source: str) -> dict:
     data = {"trial": str(trial), "reference": "trial", "filter": {"kind": "ekf", "coupling": "lc", "states": 15},
             "imu": {"preset": "adis16488"}, "gnss": {"source": source, "lever_arm_m": [0.0, 0.4, 1.3]},
-            "rtk": {"frequencies": "l1"},
             "alignment": {"mode": "static", "static_span_s": 50.0, "heading_deg": 15.0},
             "output": {"dir": str(folder / source), "rate_hz": 10, "plots": False}}
     path = folder / f"{source}.yaml"
@@ -71,3 +71,26 @@ def test_lc_on_the_rtk_solution_counts_its_fixes_and_beats_spp(trial, tmp_path):
     hor_spp = float(np.hypot(*_run(trial, tmp_path, "spp")["smoothed"]["rms"]["position_enu_m"][:2]))
     assert hor_rtk < 0.05 and hor_rtk < 0.1 * hor_spp, (hor_rtk, hor_spp)
     assert rep["health"]["verdict"] != "diverged"
+
+
+def test_dual_frequency_fix_holds_while_driving_and_is_right(trial):
+    """L1 + L2C / E1 + E5a on the moving rover: the fix made standing is kept once the car drives (the
+    wrong-fix guard's floor, rtk.fix_guard_floor_cycles: without it 56 of 199 epochs were fixed), and
+    every fixed epoch is within 5 cm of the true antenna at its reception time."""
+    g = Trial(trial)["gnss/rtk"]
+    status, t_tag = np.asarray(g["status"]), np.asarray(g["t"])
+    with h5py.File(trial.parent / "truth.h5", "r") as f:
+        tr = f["truth"]
+        t, r, q = tr["t"][()], tr["r_e"][()], tr["q_b_e"][()]
+        tags, true = tr["gnss"]["t_tag"][()], tr["gnss"]["t_true"][()]
+    t_rx = np.interp(t_tag, tags, true)
+    k = np.clip(np.searchsorted(t, t_rx), 0, len(t) - 1)
+    lever = np.array(SCENARIO["gnss"]["lever_arm_m"])
+    antenna = np.array([np.interp(t_rx, t, r[:, i]) for i in range(3)]).T + np.einsum(
+        "nij,j->ni", np.array([quat_to_dcm(qq) for qq in q[k]]), lever)
+    err = np.linalg.norm(geodetic_to_ecef(np.asarray(g["lat"]), np.asarray(g["lon"]), np.asarray(g["h"])) - antenna,
+                         axis=1)
+    fixed = status == 1
+    assert fixed.mean() >= 0.95, status
+    assert np.all(err[fixed] < 0.05), float(np.max(err[fixed]))
+

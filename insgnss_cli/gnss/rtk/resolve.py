@@ -36,6 +36,7 @@ class ArSettings:
     max_drops: int = 8
     guard_p: float = 1e-10
     guard_sigma: float = 4.0
+    guard_floor_cycles: float = 0.0  # σ added to every ambiguity in the jump test (see _validate)
 
 
 @dataclass
@@ -88,10 +89,15 @@ def _validate(x, P, T, res, cfg: ArSettings, fixed_residuals, ps: float) -> tupl
         return None, f"ratio {ratio:.2f} below the threshold"
     if ps < cfg.min_success_rate:
         return None, f"success rate {ps:.4f} below the bound"
-    if res.sqnorm[0] > _chi2_bound(cfg.guard_p, len(a)):
-        return None, f"fix {res.sqnorm[0]:.1f} (χ², {len(a)} dof) from its float solution"
     a_int = res.candidates[0]
     Qa = T @ P @ T.T
+    # the jump test (â − ǎ)ᵀ(Q_â + s²I)⁻¹(â − ǎ): the floor s keeps a float that held ambiguities have made
+    # confident to a few thousandths of a cycle from refusing its own integers over mm of unmodelled
+    # multipath (its χ² grew without bound along a drive); a one-cycle error still gives ≥ 1/s² per ambiguity
+    jump = res.sqnorm[0] if cfg.guard_floor_cycles <= 0 else float(
+        (a - a_int) @ np.linalg.solve(Qa + cfg.guard_floor_cycles**2 * np.eye(len(a)), a - a_int))
+    if jump > _chi2_bound(cfg.guard_p, len(a)):
+        return None, f"fix {jump:.1f} (χ², {len(a)} dof) from its float solution"
     Qra = P[:3] @ T.T
     d = np.linalg.solve(Qa, a - a_int)
     r_fix = x[:3] - Qra @ d
