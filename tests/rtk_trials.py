@@ -1,5 +1,6 @@
-"""Rover + base trials for the RTK tests, until ``insgnss convert --base`` lands: the two RINEX
-files read with our reader, the base's observations under /base/..., its position under /base/position."""
+"""Rover + base trials for the RTK tests: real pairs through ``insgnss convert --base`` (optionally
+damaged afterwards), and a simulated pair on a 1 km circle with injected slips (the engine's own
+fixture, beside the simulator's ``base:`` scenarios that test_rtk_lc.py and the README use)."""
 
 from __future__ import annotations
 
@@ -9,28 +10,24 @@ from pathlib import Path
 
 import numpy as np
 
-from insgnss_cli.decode.rinex import read_rinex
-from insgnss_cli.schema import make_group
-from insgnss_cli.store import write_trial
+from insgnss_cli.convert import Sources, convert
+from insgnss_cli.schema import Group, make_group
+from insgnss_cli.store import Trial, write_trial
 
 
 def rover_base_trial(dest: Path, rover: list[Path], base: Path, r_base_e, nav: list[Path] = (),
                      edit_base: Callable[[dict, dict], tuple[dict, dict]] | None = None) -> Path:
-    """Write a trial: rover obs (+ nav files) as /gnss/..., base obs as /base/..., base position given;
-    ``edit_base(obs, epochs) -> (obs, epochs)`` damages the base columns first (bad-input tests)."""
-    groups: dict = {}
-    for p in [*rover, *nav]:
-        g, _ = read_rinex(p)
-        groups.update(g)
-    gb, _ = read_rinex(base)
-    obs, epochs = dict(gb["gnss/obs"].columns), dict(gb["gnss/epochs"].columns)
+    """``insgnss convert ROVER... NAV... --base BASE --base-position X,Y,Z`` into ``dest``; then
+    ``edit_base(obs, epochs) -> (obs, epochs)`` damages the base columns (bad-input tests)."""
+    xyz = ",".join(repr(float(v)) for v in np.asarray(r_base_e, dtype=float).ravel())
+    convert(Sources(novatel=[*rover, *nav], base=[base], base_position=xyz), dest)
     if edit_base is not None:
-        obs, epochs = edit_base(obs, epochs)
-    groups["base/obs"] = replace(gb["gnss/obs"], name="base/obs", columns=obs)
-    groups["base/epochs"] = replace(gb["gnss/epochs"], name="base/epochs", columns=epochs)
-    groups["base/position"] = make_group("base/position", {"source": "given"},
-                                         r_e=np.asarray(r_base_e, dtype=float).reshape(1, 3), sigma_m=np.zeros(1))
-    write_trial(dest, groups, {}, [])
+        trial = Trial(dest)
+        groups = {name: Group(name, dict(trial[name].columns), dict(trial[name].attrs)) for name in trial.groups}
+        obs, epochs = edit_base(dict(groups["base/obs"].columns), dict(groups["base/epochs"].columns))
+        groups["base/obs"] = replace(groups["base/obs"], columns=obs)
+        groups["base/epochs"] = replace(groups["base/epochs"], columns=epochs)
+        write_trial(dest, groups, {}, [])
     return dest
 
 

@@ -209,3 +209,20 @@ def test_signals_differ_between_rover_and_base(tmp_path):
     p = _cli(tr, "-o", out)
     assert p.returncode == 0, p.stderr
     assert "rover tracks C2W, base C2L" in p.stderr and "quarter" in p.stderr
+
+
+def test_geonet_figures_are_the_same_from_our_rinex_export(geonet, geonet_l1l2, tmp_path):
+    """`insgnss export --format rinex` of the trial, converted back with --base: the same fixes and
+    positions (RINEX resolution: 1 mm code, 1e-3 cycle phase) as from GEONET's own files."""
+    from insgnss_cli.commands.export_rinex import export_trial_rinex
+
+    export_trial_rinex(geonet, tmp_path / "rnx")
+    again = rover_base_trial(tmp_path / "again.h5", [tmp_path / "rnx" / "rover.obs"], tmp_path / "rnx" / "base.obs",
+                             R_BASE_3040, [tmp_path / "rnx" / "nav.rnx"])
+    res = run_trial(Trial(again), rtk_config([]), "kinematic")
+    a, b = geonet_l1l2.columns, res.columns
+    assert np.array_equal(a["status"], b["status"]) and int((b["status"] == 1).sum()) >= 119
+    fixed = b["status"] == 1
+    r_a = earth.geodetic_to_ecef(a["lat"][fixed], a["lon"][fixed], a["h"][fixed])
+    r_b = earth.geodetic_to_ecef(b["lat"][fixed], b["lon"][fixed], b["h"][fixed])
+    assert np.max(np.abs(r_a - r_b)) < 1e-3
