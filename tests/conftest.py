@@ -47,3 +47,5 @@ def assert_no_internals(text: str) -> None:
     for leak in INTERNALS:
         m = re.search(leak, text)
         assert m is None, f"{leak!r} in: ...{text[max(0, m.start() - 200):m.end() + 100]}..."
+    twice = [line for line in text.splitlines() if line.count("not observable") > 1]
+    assert not twice, f"'not observable' twice in one line: {twice[0]}"

@@ -57,8 +57,10 @@ def estimate_line(key: str, e: dict) -> str:
             value = [v if f else "—" for v, f in zip(value, ok, strict=True)]
         sig = _sigma_words(key, e)
         shown = f"{_vec(value)} {e['unit']} {sig}" if sig.startswith("(") else f"{_vec(value)} {sig}"
-    note = f"  {e['note']}" if e["note"] else ""
-    return f"  {key}: {shown} (config: {_vec(e['config_value'])}){note}"
+    note = e["note"] or ""
+    if not any(ok) and note.startswith("not observable: "):  # said once, before the config value
+        note = note[len("not observable: "):]
+    return f"  {key}: {shown} (config: {_vec(e['config_value'])})" + (f"  {note}" if note else "")
 
 
 def summary_lines(result: dict) -> list[str]:
