@@ -139,6 +139,20 @@ def write_groups(f: h5py.File, groups: dict[str, Group]) -> None:
                 ds.attrs["units"] = g.attrs["_units"][col]
 
 
+def replace_group(trial_path: Path, dest: Path, group: Group) -> Path:
+    """The trial at ``trial_path`` with ``group`` added (an older one of its name replaced), written
+    atomically to ``dest`` (the trial itself when the same path): what ``spp`` and ``rtk`` store."""
+    import shutil
+
+    with atomic_path(dest) as tmp:
+        shutil.copyfile(trial_path, tmp)
+        with h5py.File(tmp, "a") as f:
+            if group.name in f:
+                del f[group.name]
+            write_groups(f, {group.name: group})
+    return Path(dest)
+
+
 def write_trial(dest: Path, groups: dict[str, Group], decode_report: dict, inputs: list[dict]) -> None:
     """Write a complete trial file atomically."""
     with atomic_path(dest) as tmp:

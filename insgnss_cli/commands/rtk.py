@@ -4,10 +4,8 @@ into /gnss/rtk of the trial (or a copy), optionally an RTKLIB .pos file (the eng
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from insgnss_cli import GPS_WEEK_S, __version__
@@ -17,7 +15,7 @@ from insgnss_cli.encode.track import calendar_strings
 from insgnss_cli.errors import InputError
 from insgnss_cli.gnss.rtk.engine import RtkResult
 from insgnss_cli.schema import make_group
-from insgnss_cli.store import atomic_path, write_groups
+from insgnss_cli.store import replace_group
 from insgnss_cli.yamlio import parse_model
 
 STATUS_NAMES = {1: "fixed", 2: "float", 4: "dgps", 5: "single"}
@@ -37,13 +35,7 @@ def write_rtk(trial_path: Path, result: RtkResult, cfg: RtkCfg, mode: str, out: 
     dest = Path(out) if out is not None else Path(trial_path)
     group = make_group("gnss/rtk", {"mode": mode, "settings": cfg.model_dump_json(),
                                     "slips": str(result.slips)}, **result.columns)
-    with atomic_path(dest) as tmp:
-        shutil.copyfile(trial_path, tmp)
-        with h5py.File(tmp, "a") as f:
-            if "gnss/rtk" in f:
-                del f["gnss/rtk"]
-            write_groups(f, {"gnss/rtk": group})
-    return dest
+    return replace_group(trial_path, dest, group)
 
 
 def write_rtk_pos(result: RtkResult, out: Path, source: str, mode: str, frequencies: str) -> None:

@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from insgnss_cli.decode import EPHEMERIS_INPUTS, RAW_OBSERVATION_INPUTS
 from insgnss_cli.errors import InputError
 from insgnss_cli.gnss.spp import SppConfig, SppResult, spp_batch
 from insgnss_cli.schema import SYSTEM_NAMES, make_group
-from insgnss_cli.store import Trial, atomic_path, write_groups
+from insgnss_cli.store import Trial, replace_group
 
 
 def run_spp(trial: Trial, config: SppConfig | None = None) -> SppResult:
@@ -60,10 +58,4 @@ def write_spp(trial_path: Path, result: SppResult, out: Path | None = None, iono
                                     "isb_systems": "GLONASS,GALILEO,BEIDOU,QZSS",
                                     "settings": json.dumps(spp_settings(config), sort_keys=True)},
                        **result.columns)
-    with atomic_path(dest) as tmp:
-        shutil.copyfile(trial_path, tmp)
-        with h5py.File(tmp, "a") as f:
-            if "gnss/spp" in f:
-                del f["gnss/spp"]
-            write_groups(f, {"gnss/spp": group})
-    return dest
+    return replace_group(trial_path, dest, group)
