@@ -6,7 +6,7 @@ the first run (or this step) compiles afresh instead of running stale code.
 numba compiles each kernel on its first call and keeps the machine code in its on-disk cache;
 without this step the first ``insgnss process`` after an install spends most of its time
 compiling. The warm-up runs the real commands on a 40 s simulated drive in a temporary folder —
-simulate (NovAtel and RINEX writers), convert of both, SPP, and ``process`` as EKF and UKF,
+simulate (NovAtel and RINEX writers, a base station), convert of both, SPP, RTK, and ``process`` as EKF and UKF,
 loosely and tightly coupled, with the smoother — so every kernel is compiled with the argument
 types the commands use (a kernel called with other types would compile again).
 """
@@ -25,6 +25,7 @@ SCENARIO = {
                {"kind": "turn", "rate_deg_s": 9, "duration_s": 6}, {"kind": "cruise", "duration_s": 8}],
     "imu": {"rate_hz": 100, "preset": "adis16488"},
     "gnss": {"rate_hz": 1, "lever_arm_m": [0.0, 0.4, 1.3]},
+    "base": {"offset_enu_km": [1.0, 1.0, 0.0]},  # for the RTK engine's LAMBDA kernels
     "outputs": {"adis": True, "rawimusx": False, "trial": True, "rinex": True},
 }  # fmt: skip
 
@@ -53,6 +54,11 @@ def warm(folder: Path) -> list[str]:
         steps.append("convert RINEX")
     run_spp(Trial(sim / "trial.h5"))
     steps.append("spp")
+    from insgnss_cli.commands.rtk import rtk_config
+    from insgnss_cli.pipeline.rtk import run_trial
+
+    run_trial(Trial(sim / "trial.h5"), rtk_config([]), "kinematic")
+    steps.append("rtk")
     config = folder / "warm.yaml"
     config.write_text(yaml.safe_dump({"trial": str(sim / "trial.h5"), "alignment": {"static_span_s": 15.0},
                                       "output": {"plots": False}}))
