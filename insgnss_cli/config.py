@@ -11,6 +11,7 @@ import copy
 import math
 import os
 import re
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -666,23 +667,42 @@ def apply_overrides(data: dict, overrides: list[str], cli_paths: bool = False) -
     return out
 
 
-# config keys whose values are file or folder paths (their last part), and the words that are not paths
-_PATH_PARTS = {"dir", "adis", "novatel", "path", "trial", "reference"}
-_NOT_PATHS = {"trial", "none"}
+def _annotations(annotation: Any) -> list[Any]:
+    """The leaf types of an annotation (unions, lists and Literal members flattened)."""
+    origin = typing.get_origin(annotation)
+    if origin is Literal:
+        return [annotation]
+    if origin is not None:
+        return [leaf for arg in typing.get_args(annotation) for leaf in _annotations(arg)]
+    return [annotation]
+
+
+def _path_field(key: str) -> tuple[bool, set]:
+    """(whether the config key ``a.b[i].c`` holds a path, the literal words it takes instead), from
+    the schema: the key's annotation contains ``Path``."""
+    leaves: list[Any] = [Config]
+    for name in (part.split("[")[0] for part in key.split(".")):
+        fields = [m.model_fields[name] for m in leaves if isinstance(m, type) and issubclass(m, BaseModel)
+                  and name in m.model_fields]
+        if not fields:
+            return False, set()
+        leaves = [leaf for f in fields for leaf in _annotations(f.annotation)]
+    words = {w for leaf in leaves if typing.get_origin(leaf) is Literal for w in typing.get_args(leaf)}
+    return Path in leaves, words
 
 
 def _cli_paths(key: str, value: Any) -> Any:
     """A ``--set`` value with its relative paths made absolute against the current directory: paths
     typed on the command line mean where the user typed them (a config file's own paths mean its
-    folder, :func:`resolve_paths`)."""
-    last = key.split(".")[-1].split("[")[0]
+    folder, :func:`resolve_paths`). Which keys hold paths comes from the schema."""
     if isinstance(value, dict):
         return {k: _cli_paths(f"{key}.{k}", v) for k, v in value.items()}
-    if last not in _PATH_PARTS or key.split(".")[0] not in ("trial", "reference", "output"):
+    is_path, words = _path_field(key)
+    if not is_path:
         return value
     if isinstance(value, list):
         return [_cli_paths(key, v) for v in value]
-    if isinstance(value, str) and value not in _NOT_PATHS and not Path(value).is_absolute():
+    if isinstance(value, str) and value not in words and not Path(value).is_absolute():
         return str(Path.cwd() / value)
     return value
 

@@ -49,3 +49,16 @@ def assert_no_internals(text: str) -> None:
         assert m is None, f"{leak!r} in: ...{text[max(0, m.start() - 200):m.end() + 100]}..."
     twice = [line for line in text.splitlines() if line.count("not observable") > 1]
     assert not twice, f"'not observable' twice in one line: {twice[0]}"
+
+
+def write_config(path: Path, data: dict, sections: dict) -> Path:
+    """``data`` with each of ``sections`` merged into its section (a mapping updated key by key, any
+    other value replacing it), written as YAML to ``path``."""
+    import yaml
+
+    for key, value in sections.items():
+        old = data.get(key)
+        data[key] = {**old, **value} if isinstance(value, dict) and isinstance(old, dict) else value
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+

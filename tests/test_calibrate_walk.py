@@ -27,7 +27,7 @@ from insgnss_cli.calibrate.mounting import C_of_rpy, turned_mounting
 from insgnss_cli.calibrate.run import run_calibration
 from insgnss_cli.config import Config
 from insgnss_cli.evaluate.health import assess
-from tests.conftest import ROOT, assert_no_internals, shared_file
+from tests.conftest import ROOT, assert_no_internals, shared_file, write_config
 
 WALK = "rtklibexplorer-gnss-imu/walk_0827"
 SAMPLE = ROOT / "sample_logs"
@@ -47,12 +47,7 @@ def _walk_config(folder: Path, **sections) -> Path:
     data["trial"]["novatel"] = [str(shared_file(f"{WALK}/gnss_1730.ubx"))]
     data["trial"]["imu_text"]["path"] = str(shared_file(f"{WALK}/imu_1730.csv"))
     data["trial"]["reference_file"]["path"] = str(shared_file(f"{WALK}/gnss_1730_sf.pos"))
-    for key, value in sections.items():
-        old = data.get(key)
-        data[key] = {**old, **value} if isinstance(value, dict) and isinstance(old, dict) else value
-    path = folder / "walk.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    return write_config(folder / "walk.yaml", data, sections)
 
 
 # ------------------------------------------------------------------ simulated walk (no data needed)

@@ -18,7 +18,7 @@ import yaml
 from insgnss_cli.convert import Sources, convert
 from insgnss_cli.nav.earth import geodetic_to_ecef
 from insgnss_cli.pipeline.reference import reference_is_input
-from tests.conftest import shared_file
+from tests.conftest import shared_file, write_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_logs"
@@ -50,12 +50,7 @@ def _config(folder: Path, trial: Path, out: str = "out", **sections) -> Path:
     data = yaml.safe_load((ROOT / "configs" / "demo.yaml").read_text())
     data.update({"trial": str(trial), "processing": {"end_s": 150.0}, "smoother": {"enabled": False},
                  "output": {"dir": out, "rate_hz": 10, "plots": False}})
-    for key, value in sections.items():
-        old = data.get(key)
-        data[key] = {**old, **value} if isinstance(value, dict) and isinstance(old, dict) else value
-    path = folder / "run.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    return write_config(folder / "run.yaml", data, sections)
 
 
 def _one_line_error(res: Ran, *words: str) -> str:

@@ -22,6 +22,7 @@ from insgnss_cli.output import Results, RunOutputs
 from insgnss_cli.pipeline.reference import reference_for, reference_is_input
 from insgnss_cli.pipeline.solution import estimated_report, smoothed_solution, solution_columns
 from insgnss_cli.rundir import run_folder
+from insgnss_cli.schema import SYSTEM_NAMES
 from insgnss_cli.store import Trial
 
 
@@ -86,8 +87,6 @@ def publish(cfg: Config, config_text: str, run: RunContext, loop: LoopOutput, wa
 
 def isb_report(layout: StateLayout, loop: LoopOutput) -> dict:
     """report.gnss ``isb_estimated_m``: the forward run's last ISB estimate ± 1σ per system."""
-    from insgnss_cli.schema import SYSTEM_NAMES
-
     isb = layout["isb"]
     return {SYSTEM_NAMES[x]: {"value": float(loop.clock[-1, 3 + i]), "sigma": float(np.sqrt(loop.p_diag_end[isb][i]))}
             for i, x in enumerate(layout.isb_systems)}
