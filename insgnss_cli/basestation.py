@@ -59,7 +59,11 @@ def _numbers(text: str, option: str) -> list[float]:
 def physical_problem(r_e: np.ndarray) -> str | None:
     """Why an ECEF base position cannot be one (None when it can): its height above the WGS84
     ellipsoid outside :data:`BASE_HEIGHT_LIMITS_M`."""
-    lat, lon, h = ecef_to_geodetic(np.asarray(r_e, dtype=float))
+    r_e = np.asarray(r_e, dtype=float)
+    if not float(np.linalg.norm(r_e)) > 6.0e6:  # the geodetic conversion needs a point away from the centre
+        return (f"{float(np.linalg.norm(r_e)) / 1e3:.1f} km from the Earth's centre, outside the physical range of "
+                "a base antenna (ECEF metres expected)")
+    lat, lon, h = ecef_to_geodetic(r_e)
     lo, hi = BASE_HEIGHT_LIMITS_M
     if not (lo <= float(h) <= hi):
         return (f"{float(h) / 1e3:.1f} km above the WGS84 ellipsoid, outside the physical range of a base antenna "

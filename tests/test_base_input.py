@@ -203,6 +203,7 @@ def test_base_position_from_spp_average(capsys, tmp_path, monkeypatch, max_epoch
     (["--base-position", "1,2"], "three comma-separated numbers"),
     (["--base-position", "1,2,nan"], "three comma-separated numbers"),
     (["--base-position", "1000,2000,3000"], "physical range"),
+    (["--base-position", "0,0,0"], "physical range"),  # the Earth's centre: no geodetic height to test
     (["--base-position-llh", "35.7,139.5,1e6"], "physical range"),
     (["--base-position-llh", "135.7,39.5,50"], "outside ±90°"),
 ])

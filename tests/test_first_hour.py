@@ -204,6 +204,13 @@ def test_tc_without_raw_observations_says_what_gives_them_and_leaves_no_folder(t
     assert ".cache" not in msg and not (tmp_path / "tc").exists()
 
 
+def test_rtk_source_without_a_base_names_the_key_not_the_cache(tmp_path):
+    res = cli("process", str(ROOT / "configs" / "demo.yaml"), "--set", "gnss.source=rtk",
+              "--set", f"output.dir={tmp_path / 'rtk'}")
+    msg = _one_line_error(res, "gnss.source: rtk", "/base/obs", "--base")
+    assert ".cache" not in msg and not (tmp_path / "rtk").exists()
+
+
 # 8 ------------------------------------------------------------------ the console
 def test_console_states_the_verdict_first_and_one_timing_story(trial, tmp_path):
     res = cli("process", str(_config(tmp_path, trial)))

@@ -14,17 +14,18 @@ from insgnss_cli.gnss.rtk.engine import RtkResult, run_rtk
 from insgnss_cli.store import Trial
 
 
-def run_trial(trial: Trial, cfg: RtkCfg, mode: str | None = None) -> RtkResult:
+def run_trial(trial: Trial, cfg: RtkCfg, mode: str | None = None, where: str | None = None) -> RtkResult:
     """RTK of the trial's /gnss/obs against /base/obs at /base/position."""
     for name in ("gnss/obs", "gnss/epochs", "base/obs", "base/epochs", "base/position"):
         if name not in trial:
             hint = " (insgnss convert ROVER --base BASE ...)" if name.startswith("base") else ""
-            raise InputError(f"trial has no /{name}: RTK needs rover and base observations{hint}", str(trial.path))
+            raise InputError(f"trial has no /{name}: RTK needs rover and base observations{hint}",
+                             where or str(trial.path))
     if "gnss/ephemeris" not in trial and "gnss/glonass_ephemeris" not in trial:
-        raise InputError("trial has no /gnss/ephemeris: RTK needs broadcast ephemerides", str(trial.path))
+        raise InputError("trial has no /gnss/ephemeris: RTK needs broadcast ephemerides", where or str(trial.path))
     pos = trial["base/position"].columns
     if len(pos["r_e"]) != 1 or not np.all(np.isfinite(pos["r_e"])):
-        raise InputError("/base/position must hold one finite ECEF position", str(trial.path))
+        raise InputError("/base/position must hold one finite ECEF position", where or str(trial.path))
     iono = trial.groups.get("gnss/iono")
     alpha = np.asarray(iono.attrs["alpha"]) if iono is not None and "alpha" in iono.attrs else None
     beta = np.asarray(iono.attrs["beta"]) if iono is not None and "beta" in iono.attrs else None
@@ -59,7 +60,7 @@ def rtk_lc_columns(trial: Trial, cfg: RtkCfg) -> tuple[dict[str, np.ndarray], di
     if stored == json.loads(cfg.model_dump_json()):
         cols, info = {k: np.asarray(v) for k, v in g.columns.items()}, {"rtk": "trial /gnss/rtk"}
     else:
-        cols = run_trial(trial, cfg).columns
+        cols = run_trial(trial, cfg, where="gnss.source: rtk").columns  # not the cached trial's name
         info = {"rtk": "computed in process (rtk: settings)"}
     out = lc_columns(cols)
     st = np.asarray(cols["status"])
