@@ -22,11 +22,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from insgnss_cli.errors import InputError
+from insgnss_cli.gnss.rtk import arcs
 from insgnss_cli.gnss.rtk import dd as ddm
 from insgnss_cli.gnss.rtk.filter import RtkFilter
-from insgnss_cli.gnss.rtk.observations import FREQUENCY_SLOTS, N_SLOTS, build_receiver, omega_of, plan_signals
+from insgnss_cli.gnss.rtk.observations import N_SLOTS
 from insgnss_cli.gnss.rtk.resolve import ArSettings, resolve
-from insgnss_cli.gnss.rtk.slips import SlipThresholds, detect_slips
+from insgnss_cli.gnss.rtk.slips import SlipThresholds
 from insgnss_cli.gnss.spp import SppConfig, has_fix, spp_batch
 from insgnss_cli.nav import earth
 from insgnss_cli.schema import SYSTEMS
@@ -82,18 +83,6 @@ class RtkResult:
     used: np.ndarray  # (E, S, F) bool: phase of both receivers used at this rover epoch
 
 
-def _match_base(t_rover: np.ndarray, t_base: np.ndarray, max_age_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Index of the nearest base epoch of each rover epoch (−1 beyond the age limit) and its age."""
-    if not len(t_base):
-        return np.full(len(t_rover), -1), np.full(len(t_rover), np.inf)
-    j = np.clip(np.searchsorted(t_base, t_rover), 1, len(t_base) - 1) if len(t_base) > 1 else np.zeros(
-        len(t_rover), dtype=np.int64)
-    if len(t_base) > 1:
-        j = np.where(np.abs(t_base[j - 1] - t_rover) <= np.abs(t_base[j] - t_rover), j - 1, j)
-    age = np.abs(t_rover - t_base[j])
-    return np.where(age <= max_age_s, j, -1), age
-
-
 def _velocity(x_hist: list[tuple[float, np.ndarray]], dt_next: float) -> np.ndarray | None:
     """Velocity of the last two filter positions, for the kinematic prediction over dt_next; None
     when they are missing or farther apart than MAX_VELOCITY_GAP_S (or the next step is)."""
@@ -103,10 +92,6 @@ def _velocity(x_hist: list[tuple[float, np.ndarray]], dt_next: float) -> np.ndar
     if not 0 < t1 - t0 <= MAX_VELOCITY_GAP_S or dt_next > MAX_VELOCITY_GAP_S:
         return None
     return (r1 - r0) / (t1 - t0)
-
-
-def _span(t: np.ndarray) -> str:
-    return f"{t[0]:.1f}–{t[-1]:.1f}" if len(t) else "none"
 
 
 def _spp_at(obs: Mapping[str, np.ndarray], t: np.ndarray, pick: np.ndarray, eph, glo_eph, alpha, beta):
@@ -182,31 +167,15 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
             settings: RtkSettings | None = None, iono_alpha=None, iono_beta=None) -> RtkResult:
     """RTK/PPK solution of every rover epoch (see the module docstring)."""
     cfg = settings or RtkSettings()
-    warnings: list[str] = []
-    slots = FREQUENCY_SLOTS[cfg.frequencies]
     r_base = np.asarray(r_base_e, dtype=float).reshape(3)
     t_r = np.asarray(rover_epochs["t"], dtype=float)
     t_b = np.asarray(base_epochs["t"], dtype=float)
-    bidx, age = _match_base(t_r, t_b, cfg.max_age_s)
-    if not np.any(bidx >= 0):
-        raise InputError(f"rover ({_span(t_r)} s GPS) and base ({_span(t_b)} s GPS) have no common epoch "
-                         f"within the age limit rtk.max_age_s = {cfg.max_age_s:g} s", "base/epochs")
-    _check_base_position(base_obs, base_epochs, eph, glo_eph, r_base, cfg.base_check_m, iono_alpha, iono_beta)
-    plan = plan_signals(rover_obs, base_obs, cfg.systems, slots)
-    warnings += plan.warnings
-    if not len(plan.sats):
-        raise InputError("rover and base observe no common satellite with a common signal of rtk.systems",
-                         "base/obs")
-    rov = build_receiver(rover_obs, rover_epochs, plan, eph, glo_eph)
-    bas = build_receiver(base_obs, base_epochs, plan, eph, glo_eph)
-    lam = plan.wavelength
-    omega = omega_of(plan)
-    zb = ddm.zero_diff(bas.sat_r, bas.cdt, omega, r_base, bas.psr, bas.phase, lam)
-    sl_r = detect_slips(t_r, rov.phase, rov.psr, rov.doppler, rov.lli, lam, cfg.slips, rov.locktime)
-    sl_b = detect_slips(t_b, bas.phase, bas.psr, bas.doppler, bas.lli, lam, cfg.slips, bas.locktime)
-    slip_counts = {k: sl_r.counts[k] + sl_b.counts[k] for k in sl_r.counts}
-    cum_r = np.cumsum(sl_r.slip, axis=0)
-    cum_b = np.cumsum(sl_b.slip, axis=0)
+    if np.any(arcs.match_base(t_r, t_b, cfg.max_age_s)[0] >= 0):  # else prepare says so
+        _check_base_position(base_obs, base_epochs, eph, glo_eph, r_base, cfg.base_check_m, iono_alpha, iono_beta)
+    inp = arcs.prepare(rover_obs, rover_epochs, base_obs, base_epochs, r_base, eph, glo_eph, cfg)
+    warnings = inp.warnings
+    plan, rov, zb, lam, omega, slots = inp.plan, inp.rov, inp.zb, inp.lam, inp.omega, inp.slots
+    bidx, age, slip_counts = inp.bidx, inp.age, inp.slip_counts
     spp = _RoverSpp(rover_obs, t_r, eph, glo_eph, iono_alpha, iono_beta)
     x_hist: list[tuple[float, np.ndarray]] = []  # the last two filter positions: the kinematic prediction
     n_e, n_s = len(t_r), len(plan.sats)
@@ -218,17 +187,10 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     status = np.full(n_e, 0, dtype=np.uint8)
     ns = np.zeros(n_e, dtype=np.uint8)
     ratio_out = np.zeros(n_e, dtype=np.float32)
-    last_seen = np.full((n_s, N_SLOTS), -np.inf)
     t_prev = None
-    # slips counted up to the last epoch each ambiguity was used: a slip while a satellite is
-    # below the mask (or its base epoch skipped) still resets it when it returns
-    seen_r = np.zeros((n_s, N_SLOTS), dtype=cum_r.dtype)
-    seen_b = np.zeros((n_s, N_SLOTS), dtype=cum_b.dtype)
-    glo_fixable = plan.system != SYSTEMS["GLONASS"]
-    iono_scale = (lam / lam[:, :1]) ** 2  # (f_0/f)²: the slot's ionosphere per metre at slot 0
+    book = arcs.Arcs(inp, cfg.max_gap_s)
+    iono_scale = inp.iono_scale
     iono_on = False
-    slot_mask = np.zeros(N_SLOTS, bool)
-    slot_mask[list(slots)] = True
     n_imprecise = 0
     resets = np.zeros((n_e, n_s, N_SLOTS), bool)
     used = np.zeros((n_e, n_s, N_SLOTS), bool)
@@ -260,38 +222,27 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         t_prev = t_r[k]
         # --- usable satellites and slips ---
         el = zb.el[b]
-        sat_ok = rov.ok_sat[k] & bas.ok_sat[b] & (el >= cfg.elevation_mask_rad)
-        code_ok = sat_ok[:, None] & np.isfinite(rov.psr[k]) & np.isfinite(bas.psr[b]) & slot_mask
-        phase_ok = code_ok & np.isfinite(rov.phase[k]) & np.isfinite(bas.phase[b])
-        slipped = np.zeros((n_s, N_SLOTS), bool)
-        slipped |= cum_r[k] > seen_r
-        slipped |= cum_b[b] > seen_b
-        slipped |= (t_r[k] - last_seen) > cfg.max_gap_s
+        code_ok, phase_ok = arcs.usable(inp, k, b, cfg.elevation_mask_rad)
         idx_all = kf.amb(*np.nonzero(np.ones((n_s, N_SLOTS), bool)))
-        act = kf.active[idx_all].reshape(n_s, N_SLOTS)
-        gone = act & ((t_r[k] - last_seen) > cfg.max_gap_s) & ~phase_ok
+        new, gone = book.step(k, b, t_r[k], phase_ok, kf.active[idx_all].reshape(n_s, N_SLOTS))
         if gone.any():
             kf.drop(kf.amb(*np.nonzero(gone)))
         # rover residuals at the prior position: the SD phase - SD code gives the new ambiguities
         zr = ddm.zero_diff(rov.sat_r[k], rov.cdt[k], omega, kf.x[:3], rov.psr[k], rov.phase[k], lam)
         sd_code0 = zr.code - zb.code[b]
         sd_phase0 = zr.phase - zb.phase[b]
-        new = phase_ok & (slipped | ~act)
         resets[k] = new
         used[k] = phase_ok
         if new.any():
             s_i, f_i = np.nonzero(new)
             kf.reset_amb(kf.amb(s_i, f_i), (sd_phase0[s_i, f_i] - sd_code0[s_i, f_i]) / lam[s_i, f_i],
                          cfg.sigma_amb0_cycles)
-        last_seen[phase_ok] = t_r[k]
-        seen_r[phase_ok] = cum_r[k][phase_ok]
-        seen_b[phase_ok] = cum_b[b][phase_ok]
         baseline_m = float(np.linalg.norm(kf.x[:3] - r_base))
         var_sd = 2.0 * ddm.sd_variance(el, cfg.sigma_phase_m, cfg.sigma_phase_el_m,
                                        cfg.sigma_phase_baseline_m_per_10km * baseline_m / 1e4)
         iono_sats = np.flatnonzero(code_ok.any(axis=1)) if iono_on else np.zeros(0, dtype=np.int64)
         if len(iono_sats):  # a satellite whose every used phase is new starts its ionosphere afresh
-            fresh = ~kf.active[kf.iono(iono_sats)] | ~np.any(phase_ok[iono_sats] & ~new[iono_sats], axis=1)
+            fresh = arcs.fresh_iono(kf.active[kf.iono(iono_sats)], phase_ok[iono_sats], new[iono_sats])
             if fresh.any():
                 kf.reset_amb(kf.iono(iono_sats[fresh]), 0.0, max(cfg.iono_sigma_m_per_10km * baseline_m / 1e4, 1e-3))
         refs_p = ddm.pick_references(plan.system, el, phase_ok, slots)
@@ -338,13 +289,10 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
             out_r[k], out_P[k], status[k] = xs[:3], Ps[:3, :3], Q_DGPS
             continue
         # --- ambiguity resolution ---
-        s_c, f_c = np.divmod(amb_used, N_SLOTS)
-        fixable = glo_fixable[s_c] & ~rov.half[k][s_c, f_c] & ~bas.half[b][s_c, f_c] & \
-            (el[s_c] >= cfg.ar_elevation_mask_rad)
+        fixable, groups, el_c = arcs.ar_candidates(inp, k, b, amb_used, cfg.ar_elevation_mask_rad)
         cand_cols = np.flatnonzero(fixable) + 3
-        groups = plan.system[s_c[fixable]] * N_SLOTS + f_c[fixable]
 
-        out = resolve(xs, Ps, cand_cols, groups, el[s_c[fixable]], em.normalised_phase_residuals, cfg.ar)
+        out = resolve(xs, Ps, cand_cols, groups, el_c, em.normalised_phase_residuals, cfg.ar)
         ratio_out[k] = out.ratio if np.isfinite(out.ratio) else 999.0
         if out.fix is None:
             out_r[k], out_P[k], status[k] = xs[:3], Ps[:3, :3], Q_FLOAT
@@ -355,11 +303,8 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         status[k] = Q_FIX if precise else Q_FLOAT
         n_imprecise += not precise
         if cfg.fix_and_hold:
-            # hold only what the float knows less well than the hold σ: repeated every epoch, the pseudo-
-            # measurements would otherwise pile up information without bound, and the float covariance
-            # would no longer describe the float error (the wrong-fix guard tests the float against it)
             T = out.fix.T
-            loose = np.sum((T @ kf.P[np.ix_(idx, idx)]) * T, axis=1) > cfg.hold_sigma_cycles**2
+            loose = arcs.loose_hold_rows(T, kf.P[np.ix_(idx, idx)], cfg.hold_sigma_cycles)
             if loose.any():
                 kf.update(idx, _HoldModel(T[loose], out.fix.a_int[loose], cfg.hold_sigma_cycles).residuals, n_iter=1)
     counts = {"epochs": n_e, "fixed": int((status == Q_FIX).sum()), "float": int((status == Q_FLOAT).sum()),
