@@ -62,6 +62,7 @@ class Innovation:
     kinds: list[str]
     H: np.ndarray | None = None
     Pxz: np.ndarray | None = None
+    H_b: np.ndarray | None = None  # UKF: the rows' columns on appended states (linear in them; estimation.appended)
 
     @classmethod
     def linear(cls, P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.ndarray, kinds: list[str]) -> Innovation:
@@ -71,7 +72,18 @@ class Innovation:
     def subset(self, rows: np.ndarray) -> Innovation:
         kinds = [k for k, keep in zip(self.kinds, rows, strict=True) if keep]
         return Innovation(self.z[rows], self.S[np.ix_(rows, rows)], self.R[np.ix_(rows, rows)], kinds,
-                          None if self.H is None else self.H[rows], None if self.Pxz is None else self.Pxz[:, rows])
+                          None if self.H is None else self.H[rows], None if self.Pxz is None else self.Pxz[:, rows],
+                          None if self.H_b is None else self.H_b[rows])
+
+    def joint(self, P: np.ndarray, P_joint: np.ndarray) -> Innovation:
+        """This unscented innovation (of the INS states' covariance P) as a linear one on the joint
+        state with appended states (covariance ``P_joint``): the statistical linearisation
+        H̃ = −(P⁻¹ Pxz)ᵀ (Pxz ≈ −P H̃ᵀ), the spread it leaves, S − H̃ P H̃ᵀ, counted as noise
+        (so that with no appended state S is the UKF's own), and the appended columns ``H_b``
+        (Lefebvre et al. 2002: the measurement is linear in those states)."""
+        H_x = -spd_solve(P, self.Pxz).T
+        R = self.S - H_x @ P @ H_x.T
+        return Innovation.linear(P_joint, self.z, np.hstack((H_x, self.H_b)), 0.5 * (R + R.T), self.kinds)
 
 
 @njit(cache=True)

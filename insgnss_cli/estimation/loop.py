@@ -16,7 +16,16 @@ import numpy as np
 
 from insgnss_cli import threads
 from insgnss_cli.estimation import kernels
-from insgnss_cli.estimation.ekf import Innovation, apply_update, check_health, feedback, gate_threshold, screen_rows
+from insgnss_cli.estimation.appended import AppendedStates
+from insgnss_cli.estimation.ekf import (
+    Innovation,
+    apply_update,
+    check_health,
+    feedback,
+    gate_threshold,
+    screen_rows,
+    spd_solve,
+)
 from insgnss_cli.estimation.initialize import Initial
 from insgnss_cli.estimation.measurements.epoch import Epoch
 from insgnss_cli.estimation.smoother import NodeStore, sigma_cross_covariance
@@ -63,12 +72,16 @@ class LoopOutput:
 def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initial, epochs: Sequence[Epoch],
                layout: StateLayout, proc: np.ndarray, s: LoopSettings, t0: float,
                clock0: np.ndarray | None = None, ukf: tuple[float, float, float] | None = None,
-               smooth: bool = False, progress: Callable[[float, float, int], None] | None = None) -> LoopOutput:
+               smooth: bool = False, progress: Callable[[float, float, int], None] | None = None,
+               appended: AppendedStates | None = None) -> LoopOutput:
     """Closed-loop error-state filter from ``init`` over all IMU samples and measurement epochs:
     the EKF, or with ``ukf = (α, β, κ)`` the scaled UKF (``estimation.ukf``). With ``smooth`` every
     epoch becomes a smoother node (``LoopOutput.nodes``; estimation.smoother). ``progress(t_done_s,
     t_total_s, updates)`` is called at most every :data:`PROGRESS_EVERY_S` of wall time and once at
-    the end (data seconds since the start epoch, of the whole span; updates applied so far)."""
+    the end (data seconds since the start epoch, of the whole span; updates applied so far).
+    ``appended``: states outside the INS layout (carrier-phase ambiguities, a cloned position;
+    estimation.appended) that the epochs marked ``appended`` update jointly with the INS. The
+    smoother's nodes keep the INS states only: smoothed with the appended states marginalised."""
     nav, sens, P = init.nav.copy(), init.sens.copy(), init.P.copy()
     prev = np.zeros(6)
     k0 = init.k_start
@@ -95,7 +108,9 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     sigma = SigmaPoints(ukf_weights(layout.n, *ukf), layout["att"]) if ukf is not None else None
     nodes = NodeStore(layout.n, None if consider is None else ~consider, len(sens), len(epochs) + 1) if smooth else None
     no_phi = np.zeros((0, 0))
-    phi = np.eye(layout.n) if smooth and sigma is None else no_phi  # EKF: Φ since the last node
+    # EKF: Φ since the last node (smoother) or of the last step (appended states: P_xb ← Φ P_xb)
+    phi = np.eye(layout.n) if (smooth or appended is not None) and sigma is None else no_phi
+    consider_j = consider  # the consider mask of a joint update: appended states are estimated
     last = {"P_post": P.copy(), "cross": None, "shift": None}  # UKF: D and mean shift of the last step
     if nodes is not None:
         nodes.add(t[k0], P, None, None)
@@ -110,11 +125,16 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
         nonlocal threads_used
         t_from, k_next = cur[kernels.C_T], int(cur[kernels.C_K])
         if sigma is None or not np.isfinite(t_stop):
+            if appended is not None and nodes is None:
+                phi[:, :] = np.eye(layout.n)  # (with nodes it restarts at every node, i.e. every epoch)
             propagate(t_stop, phi)
             if np.isfinite(t_stop):
                 clock[0] += clock[1] * (t_stop - t_from)  # receiver clock: bias integrates the drift
+                if appended is not None:
+                    appended.propagate(phi, t_stop - t_from)
             return
         X = sigma.draw(P)
+        P_before = P.copy() if appended is not None else None  # the kernel propagates P for the output rows
         navs, senss, clocks = candidates(nav, sens, clock, X, layout)
         prevs = np.tile(prev, (len(X), 1))
         Q = np.zeros_like(P)
@@ -131,27 +151,70 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
         mean, cov = sigma.mean_cov(E)
         if consider is not None:
             mean[consider] = 0.0  # consider states are not estimated: nothing to feed back
-        if nodes is not None:  # URTS cross-covariance D of this step (Särkkä 2008 eq. 14)
-            last["cross"], last["shift"] = sigma_cross_covariance(sigma.w.wm, sigma.w.wc, X, E), mean.copy()
+        if nodes is not None or appended is not None:  # cross-covariance D of this step (Särkkä 2008 eq. 14)
+            D = sigma_cross_covariance(sigma.w.wm, sigma.w.wc, X, E)
+            if nodes is not None:
+                last["cross"], last["shift"] = D, mean.copy()
+            if appended is not None:  # Φ̃ = Dᵀ P⁻¹ (estimation.appended)
+                appended.propagate(spd_solve(P_before, D).T, t_stop - t_from)
         P[:, :] = cov + Q
         feedback(nav, sens, mean, layout)
         clock[:] = clocks[0]
         if "clk" in layout:
             clock[:] -= mean[layout.clock_indices()]  # [c·dt, c·ḋt, ISBs]
 
-    def update(ep: Epoch) -> np.ndarray | None:
-        """One measurement epoch: innovation (EKF or UKF), gating, Joseph update, feedback; the
-        correction fed back (None when nothing was applied)."""
-        nonlocal tested, rejected, forced, streak, updates, rows_rejected
+    def rates() -> tuple[np.ndarray, np.ndarray]:
+        """ω̂_ib^b and f̂_ib^b (mean of the last F_MEAN_S) at the current sample, compensated."""
         k = min(int(cur[kernels.C_K]), len(t) - 1)
         omega_b = (dtheta[k] / (t[k] - t[k - 1]) - sens[3:6] - sens[9:12]) / (1.0 + sens[15:18])
         j = max(1, min(k, int(np.searchsorted(t, t[k] - F_MEAN_S, side="right"))))
         f_b = (dvel[j : k + 1].sum(axis=0) / (t[k] - t[j - 1]) - sens[0:3] - sens[6:9]) / (1.0 + sens[12:15])
+        return omega_b, f_b
+
+    def joint() -> tuple[np.ndarray, np.ndarray | None]:
+        """The covariance an update works on: P, or the joint one with the appended states."""
+        nonlocal consider_j
+        if appended is None:
+            return P, None
+        Pj, c = appended.joint(P)
+        if consider is not None:
+            consider_j = np.concatenate((consider, np.zeros(len(c), bool)))
+        return Pj, c
+
+    def apply(inn: Innovation, Pu: np.ndarray, c: np.ndarray | None, gate: float | None):
+        """Update Pu (P itself, or the joint covariance of the appended states ``c``) and feed the
+        correction back; the update's result."""
+        res = apply_update(Pu, inn, gate, consider if c is None else consider_j)
+        if c is not None:
+            appended.store(Pu, c, P)
+        if res.accepted:
+            feedback(nav, sens, res.dx[: layout.n], layout)
+            if c is not None:
+                appended.feedback(res.dx[layout.n :], c)
+            if "clk" in layout:
+                clock[:] -= res.dx[layout.clock_indices()]  # [c·dt, c·ḋt, ISBs]
+        return res
+
+    def apply_pseudo(z: np.ndarray, H: np.ndarray, R: np.ndarray, kinds: list[str]) -> np.ndarray | None:
+        """A joint update without gate (fix-and-hold pseudo-measurements of an epoch's ``after``)."""
+        Pu, c = joint()
+        res = apply(Innovation.linear(Pu, z, H, R, kinds), Pu, c, None)
+        return res.dx[: layout.n] if res.accepted else None
+
+    def update(ep: Epoch, omega_b: np.ndarray, f_b: np.ndarray) -> np.ndarray | None:
+        """One measurement epoch: innovation (EKF or UKF), gating, Joseph update, feedback; the
+        correction fed back (None when nothing was applied)."""
+        nonlocal tested, rejected, forced, streak, updates, rows_rejected
+        aug = appended is not None and ep.appended
         if sigma is None:
             built = ep.model(nav, omega_b, clock, sens, f_b)
-            inn = None if built is None else Innovation.linear(P, built[0], built[1], built[2], built[3])
+            Pu, c = joint() if aug else (P, None)  # after the model: it may (re)start appended states
+            inn = None if built is None else Innovation.linear(Pu, built[0], built[1], built[2], built[3])
         else:
             inn = ukf_innovation(P, nav, sens, clock, ep.model, omega_b, layout, sigma, f_b)
+            Pu, c = joint() if aug else (P, None)
+            if inn is not None and aug:
+                inn = inn.joint(P, Pu)
         if inn is None:
             return None
         if ep.per_row_gate and s.gate_probability is not None:
@@ -170,14 +233,13 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
             gate = None if s.gate_probability is None else gate_threshold(len(inn.z), s.gate_probability)
             if gate is not None and streak >= s.gate_max_rejections:
                 gate, forced = None, forced + 1  # after a long rejection streak, trust GNSS again
-        res = apply_update(P, inn, gate, consider)
+        nav_prior = nav.copy()  # the innovations are rotated to ENU at the predicted position
+        res = apply(inn, Pu, c, gate)
         tested += 1
-        _record(rec, ep.t, inn, res.accepted, nav)
+        _record(rec, ep.t, inn, res.accepted, nav_prior)
         kinds = inn.kinds
         if res.accepted:
-            feedback(nav, sens, res.dx, layout)
             if "clk" in layout:
-                clock[:] -= res.dx[layout.clock_indices()]  # [c·dt, c·ḋt, ISBs]
                 clock_rec.append(np.concatenate(([ep.t], clock)))
             streak, updates = 0, updates + 1
             if ep.n_sats >= 0:  # constraint pseudo-measurements (−1) carry no satellites
@@ -185,7 +247,7 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
                 sat_n.append(ep.n_sats if ep.n_sats > 0 else sum(k.startswith("psr") for k in kinds))
         else:
             streak, rejected = streak + 1, rejected + 1
-        return res.dx if res.accepted else None
+        return res.dx[: layout.n] if res.accepted else None
 
     def open_node(t_node: float) -> None:
         """Smoother node at t_node: prior P and the cross-covariance with the previous node."""
@@ -212,7 +274,12 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
             last["cross"], last["shift"] = None, None  # no step: D = P⁺ of the previous node
         if nodes is not None:
             open_node(ep.t)
-        dx = update(ep)
+        omega_b, f_b = rates()
+        dx = update(ep, omega_b, f_b)
+        if ep.after is not None:
+            dx_after = ep.after(nav, sens, P, omega_b, f_b, apply_pseudo)
+            if dx_after is not None:
+                dx = dx_after if dx is None else dx + dx_after  # the node's correction: both updates
         if ep.n_sats >= 0 and len(sat_t) == n_sat_records:  # a GNSS epoch that updated nothing: 0 used
             sat_t.append(ep.t)
             sat_n.append(0)

@@ -225,7 +225,7 @@ def ukf_innovation(P: np.ndarray, nav: np.ndarray, sens: np.ndarray, clock: np.n
     built = model(nav, omega_b, clock, sens, f_b)  # the nominal first (it may absorb a receiver clock step)
     if built is None:
         return None
-    z0, _, R, kinds = built
+    z0, H0, R, kinds = built
     X = sigma.draw(P)
     navs, senss, clocks = candidates(nav, sens, clock, X, layout)
     if hasattr(model, "batch"):  # a model that evaluates many states at once (rows fixed by the nominal)
@@ -242,4 +242,5 @@ def ukf_innovation(P: np.ndarray, nav: np.ndarray, sens: np.ndarray, clock: np.n
     # X_i is the error of x̂ with respect to candidate i, so Pxz ≈ −P Hᵀ (see ekf.Innovation)
     Pxz = (sigma.w.wc[:, None] * dX).T @ dZ
     S = Szz + R
-    return Innovation(z_mean, 0.5 * (S + S.T), R, kinds, Pxz=Pxz)
+    H_b = H0[:, layout.n :] if H0 is not None and H0.shape[1] > layout.n else None  # appended states
+    return Innovation(z_mean, 0.5 * (S + S.T), R, kinds, Pxz=Pxz, H_b=H_b)

@@ -23,6 +23,12 @@ class Epoch:
     model: Model
     n_sats: int = 0
     per_row_gate: bool = False  # gate each row (satellite) on its own instead of the whole vector
+    # the model's H has columns for the run's appended states too (estimation.appended: [INS | active])
+    appended: bool = False
+    # after(nav, sens, P, ω̂_ib^b, f̂_ib^b, apply) once the epoch's update is done (ambiguity resolution,
+    # cloning): ``apply(z, H, R, kinds)`` makes one more joint update without gate (fix-and-hold) and
+    # returns the INS correction it fed back (None if none)
+    after: Callable | None = None
 
 
 def merge(*groups: list[Epoch]) -> list[Epoch]:
