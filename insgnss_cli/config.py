@@ -324,6 +324,17 @@ class GnssCfg(_Strict):
     cn0_weighting: bool = Field(False, description=(
         "Scale the variances by C/N0 as well (10^((45 − C/N0)/10)). Example: false"))
     use_doppler: bool = Field(True, description="TC: use the range rates as well as the pseudoranges. Example: true")
+    carrier: Literal["none", "tdcp", "rtk"] = Field("none", description=(
+        "TC: carrier-phase updates inside the filter. none; tdcp: time-differenced phase between successive "
+        "epochs as a relative-position update (rover only, a cloned position state); rtk: double-differenced "
+        "phase and code against the trial's base with ambiguity states in the filter, resolved by LAMBDA on "
+        "the filter's covariance and held (the rtk: section's signals, σ's, AR and slip settings). Example: rtk"))
+    tdcp_sigma_m: float = Field(0.01, ge=0.0001, description=(
+        "gnss.carrier tdcp: σ of one satellite's time-differenced phase at zenith, m (both epochs' noise, "
+        "multipath change and atmosphere change), / sin(elevation); at least 0.1 mm. Example: 0.01"))
+    carrier_slip_sigma: float = Field(6.0, gt=0, description=(
+        "gnss.carrier: a phase row whose innovation exceeds this many σ of the INS-predicted value is a cycle "
+        "slip: its ambiguity restarts (rtk) or the satellite's pair is dropped (tdcp). Example: 6"))
     clock_h0: float = Field(2e-19, gt=0, le=1e-12, description=(
         "Receiver oscillator Allan variance coefficient h0 (s): clock bias PSD c²h0/2 (TCXO: 2e-19; at most 1e-12, "
         "σ_y(1 s) ≈ 7e-7, beyond any receiver clock; larger would swamp the covariance in double precision). "

@@ -197,7 +197,8 @@ class RunOutputs:
         return plot_data(solution, errors, self.t0, self.windows_abs, self._visibility_abs())
 
     def finish(self, trial: Trial, loop: LoopOutput, alignment: dict, gnss_info: dict, imu_info: dict,
-               timing: dict, estimated_of: Callable[[dict], dict | None]) -> tuple[dict, dict, list[Path]]:
+               timing: dict, estimated_of: Callable[[dict], dict | None],
+               carrier: dict | None = None) -> tuple[dict, dict, list[Path]]:
         """Report (json/md/html), plots and run hash: (report, the run's solution, files written).
         ``estimated_of(solution)``: report.estimated of the run's solution."""
         cfg, fwd, sm = self.cfg, self.forward, self.smoothed
@@ -217,7 +218,8 @@ class RunOutputs:
         report = complete_report(report, timing, {"alignment": alignment, "gnss": gnss_info, "imu": imu_info,
                                                   "update_counts": loop.gating, "updates": loop.updates,
                                                   "trial": str(trial.path),
-                                                  "warnings": list(dict.fromkeys(self.warnings))})
+                                                  "warnings": list(dict.fromkeys(self.warnings)),
+                                                  **({"carrier": carrier} if carrier is not None else {})})
         out = self.out
         files = [out / "solution.h5", *write_report(report, out)]
         if cfg.output.plots:

@@ -235,11 +235,13 @@ GROUPS: dict[str, dict[str, Column]] = {
         "sigma_mounting": Column("f8", "rad", 3, "body", required=False),
         "n_sats": Column("i2", "satellites used in the last update"),
         "gnss_available": Column("?", "GNSS update allowed (not in an outage)"),
+        "carrier_status": Column("u1", "gnss.carrier: 1 fixed, 2 float, 0 no carrier update (last carrier epoch)",
+                                 required=False),
     },
     "forward": {},  # the forward run of a smoothed solution: the /solution columns (filled below)
     "solution/innovations": {
         "t": Column("f8", "s GPS"),
-        "kind": Column("S8", "pos_e/pos_n/pos_u/vel_e/vel_n/vel_u/psr/dopp"),
+        "kind": Column("S8", "pos_e/pos_n/pos_u/vel_e/vel_n/vel_u/psr/dopp/ddphase/ddcode/tdcp"),
         "prn": Column("i2", "PRN (TC) or -1"),
         "value": Column("f8", "m or m/s"),
         "sigma": Column("f8", "m or m/s (sqrt of HPH^T+R)"),

@@ -29,6 +29,7 @@ class AppendedStates:
         self.P_bb = np.zeros((m, m))
         self.q = np.zeros(m)  # random-walk σ per √s
         self.active = np.zeros(m, bool)
+        self.P_ins: np.ndarray | None = None  # the loop's INS covariance (attached by run_filter, updated in place)
 
     def cols(self) -> np.ndarray:
         """The active states in joint order (after the n INS states)."""

@@ -62,6 +62,7 @@ class LoopOutput:
     threads: int = 1  # most threads the UKF sigma-point loop ran on (threads.budget)
     nodes: NodeStore | None = None  # what the smoother's backward pass needs (estimation.smoother)
     p_diag_end: np.ndarray = field(default_factory=lambda: np.zeros(0))  # diag(P) at the last sample
+    carrier_status: np.ndarray | None = None  # per row (gnss.carrier; pipeline.carrier.carrier_rows)
 
     def release_rows(self) -> None:
         """Drop the output rows and smoother nodes once the solutions are made of them (memory)."""
@@ -112,6 +113,8 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     phi = np.eye(layout.n) if (smooth or appended is not None) and sigma is None else no_phi
     consider_j = consider  # the consider mask of a joint update: appended states are estimated
     last = {"P_post": P.copy(), "cross": None, "shift": None}  # UKF: D and mean shift of the last step
+    if appended is not None:
+        appended.P_ins = P  # the loop's INS covariance, for the carrier models' own tests (updated in place)
     if nodes is not None:
         nodes.add(t[k0], P, None, None)
         nodes.close(P, None, nav, sens, clock[:2])
@@ -205,15 +208,24 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
         """One measurement epoch: innovation (EKF or UKF), gating, Joseph update, feedback; the
         correction fed back (None when nothing was applied)."""
         nonlocal tested, rejected, forced, streak, updates, rows_rejected
-        aug = appended is not None and ep.appended
+        # with appended states every update is joint (P_xb changes with the INS states' update too);
+        # an epoch that does not see them has zero columns there
+        aug = appended is not None
         if sigma is None:
             built = ep.model(nav, omega_b, clock, sens, f_b)
             Pu, c = joint() if aug else (P, None)  # after the model: it may (re)start appended states
-            inn = None if built is None else Innovation.linear(Pu, built[0], built[1], built[2], built[3])
+            inn = None
+            if built is not None:
+                H = built[1]
+                if aug and not ep.appended:
+                    H = np.hstack((H, np.zeros((len(H), len(c)))))
+                inn = Innovation.linear(Pu, built[0], H, built[2], built[3])
         else:
             inn = ukf_innovation(P, nav, sens, clock, ep.model, omega_b, layout, sigma, f_b)
             Pu, c = joint() if aug else (P, None)
             if inn is not None and aug:
+                if inn.H_b is None:
+                    inn.H_b = np.zeros((len(inn.z), len(c)))
                 inn = inn.joint(P, Pu)
         if inn is None:
             return None
@@ -277,7 +289,7 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
         omega_b, f_b = rates()
         dx = update(ep, omega_b, f_b)
         if ep.after is not None:
-            dx_after = ep.after(nav, sens, P, omega_b, f_b, apply_pseudo)
+            dx_after = ep.after(nav, sens, P, omega_b, f_b, apply_pseudo, dx is not None)
             if dx_after is not None:
                 dx = dx_after if dx is None else dx + dx_after  # the node's correction: both updates
         if ep.n_sats >= 0 and len(sat_t) == n_sat_records:  # a GNSS epoch that updated nothing: 0 used

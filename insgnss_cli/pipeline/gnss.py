@@ -172,9 +172,11 @@ def tc_isb_systems(trial: Trial, cfg: Config) -> tuple[int, ...]:
 
 
 def tc_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, t0: float, span: float, t_start: float):
-    """TC epochs at their true reception times (tag − SPP clock), the initial clock, info, and the
-    model behind the epochs (it counts the receiver clock steps it absorbed)."""
+    """TC epochs at their true reception times (tag − SPP clock), the initial clock, info, the
+    model behind the epochs (it counts the receiver clock steps it absorbed) and the carrier-phase
+    updates of ``gnss.carrier`` (pipeline.carrier; None without)."""
     from insgnss_cli.gnss.spp_inputs import ISB_SYSTEMS
+    from insgnss_cli.pipeline.carrier import carrier_setup
 
     g = cfg.gnss
     spp = trial["gnss/spp"]
@@ -206,7 +208,8 @@ def tc_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, t0: float, sp
             near = col[np.isfinite(col)] if len(col) else col
         isb0.append(float(np.median(near)) if len(near) else 0.0)
     clock0 = np.concatenate((clock0, isb0))
-    return epochs, clock0, model, {"tc_epochs": len(epochs), "mask_deg": g.elevation_mask_deg,
+    carrier = carrier_setup(trial, cfg, layout, lever, obs, ep["t"], clock_at_tag, t_start, windows)
+    return epochs, clock0, model, carrier, {"tc_epochs": len(epochs), "mask_deg": g.elevation_mask_deg,
                             "sigma_zenith_m": g.sigma_zenith_m,
                             "isb_systems": [SYSTEM_NAMES[x] for x in layout.isb_systems],
                             "isb_initial_m": isb0, "isb_psd_m2_s": g.isb_psd_m2_s}

@@ -41,6 +41,7 @@ class RunContext:
     reference: dict | None  # read before the loop only for a reference alignment
     ref_warnings: list[str]
     fixes: tuple[np.ndarray, np.ndarray]  # (t, r_e) of the GNSS positions the filter used (LC)
+    carrier: dict | None = None  # report.json carrier (gnss.carrier)
 
 
 def publish(cfg: Config, config_text: str, run: RunContext, loop: LoopOutput, wall0: float,
@@ -79,7 +80,7 @@ def publish(cfg: Config, config_text: str, run: RunContext, loop: LoopOutput, wa
             timing = {"data_s": data_s, "wall_s": time.perf_counter() - wall0, "loop_s": loop_s,
                       "smoother_s": smoother_s}
             report, final, files = out.finish(trial, loop, run.init.info, run.gnss_info, run.imu_info, timing,
-                                              lambda solution: estimated_report(solution, layout, cfg))
+                                              lambda solution: estimated_report(solution, layout, cfg), run.carrier)
         finally:
             out.file.close()
     return Results(report, cfg.output.dir, final, [cfg.output.dir / Path(f).relative_to(folder) for f in files])

@@ -16,6 +16,14 @@ from insgnss_cli.store import Trial
 
 def run_trial(trial: Trial, cfg: RtkCfg, mode: str | None = None, where: str | None = None) -> RtkResult:
     """RTK of the trial's /gnss/obs against /base/obs at /base/position."""
+    base_obs, base_epochs, r_base, eph, glo, alpha, beta = pair_arguments(trial, where)
+    return run_rtk(trial["gnss/obs"].columns, trial["gnss/epochs"].columns, base_obs, base_epochs, r_base, eph, glo,
+                   cfg.settings(mode), alpha, beta)
+
+
+def pair_arguments(trial: Trial, where: str | None = None):
+    """(base obs, base epochs, base ECEF position, ephemerides, GLONASS ephemerides, Klobuchar α, β) of a
+    trial with a base; one-line errors naming what is missing (``where``: the config key, else the trial)."""
     for name in ("gnss/obs", "gnss/epochs", "base/obs", "base/epochs", "base/position"):
         if name not in trial:
             hint = " (insgnss convert ROVER --base BASE ...)" if name.startswith("base") else ""
@@ -31,9 +39,8 @@ def run_trial(trial: Trial, cfg: RtkCfg, mode: str | None = None, where: str | N
     beta = np.asarray(iono.attrs["beta"]) if iono is not None and "beta" in iono.attrs else None
     eph = trial["gnss/ephemeris"].columns if "gnss/ephemeris" in trial else None
     glo = trial["gnss/glonass_ephemeris"].columns if "gnss/glonass_ephemeris" in trial else None
-    return run_rtk(trial["gnss/obs"].columns, trial["gnss/epochs"].columns, trial["base/obs"].columns,
-                   trial["base/epochs"].columns, np.asarray(pos["r_e"][0], dtype=float), eph, glo,
-                   cfg.settings(mode), alpha, beta)
+    return (trial["base/obs"].columns, trial["base/epochs"].columns, np.asarray(pos["r_e"][0], dtype=float), eph, glo,
+            alpha, beta)
 
 
 def lc_columns(rtk: dict[str, np.ndarray], statuses: tuple[int, ...] = (1, 2, 4, 5)) -> dict[str, np.ndarray]:

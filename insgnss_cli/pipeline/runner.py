@@ -17,6 +17,7 @@ from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.estimation.states import layout as state_layout
 from insgnss_cli.numba_cache import preload_blas
 from insgnss_cli.output import Results
+from insgnss_cli.pipeline.carrier import carrier_rows
 from insgnss_cli.pipeline.epochs import run_epochs
 from insgnss_cli.pipeline.gnss import gnss_measurements, tc_isb_systems
 from insgnss_cli.pipeline.inputs import imu_in_body, load_trial
@@ -59,25 +60,29 @@ def _run(cfg: Config, config_text: str, progress: Callable[[float, float, int], 
                       np.asarray(cfg.output.reference_lever_arm_m, dtype=float), t0)
     es = cfg.filter.estimate_sigma  # estimated parameters (filter.estimate, estimation/states.py)
     parameter_prior(init, layout, es.lever_arm_m, es.time_offset_s, es.mounting_deg * DEG)
-    epochs, clock0, tc_model = run_epochs(trial, cfg, layout, lever, meas, (t, dth, dv), t0, span, t[init.k_start],
-                                          imu_info, gnss_info)
+    epochs, clock0, tc_model, carrier = run_epochs(trial, cfg, layout, lever, meas, (t, dth, dv), t0, span,
+                                                   t[init.k_start], imu_info, gnss_info)
     settings = LoopSettings(cfg.filter.covariance_dt_s, cfg.filter.gate_probability, cfg.filter.gate_max_rejections,
                             cfg.filter.max_position_sigma_m, max(1, round(imu_info["rate_hz"] / rate)))
     u = cfg.filter.ukf
     t_loop = time.perf_counter()
     loop = run_filter(t, dth, dv, init, epochs, layout, errors.noise.params(), settings, t0, clock0,
                       (u.alpha, u.beta, u.kappa) if cfg.filter.kind == "ukf" else None, smooth=cfg.smoother.enabled,
-                      progress=progress)
+                      progress=progress, appended=None if carrier is None else carrier.states)
     loop_s = time.perf_counter() - t_loop
     fixes = [m for m in meas if m.r_e is not None] if cfg.filter.coupling == "lc" else []
     fixes = (np.array([m.t for m in fixes]), np.array([m.r_e for m in fixes]).reshape(-1, 3))
     del t, dth, dv, epochs, meas  # the IMU samples and the measurement models are done with (memory)
     if tc_model is not None:
         gnss_info["clock_steps_absorbed"] = tc_model.steps
+    carrier_report = None
+    if carrier is not None:  # per output row: the status of the carrier epoch held until the next
+        loop.carrier_status = carrier_rows(loop.t, carrier.log)
+        carrier_report = carrier.summary([(t0 + a, t0 + b) for a, b in gnss_info["outage_windows_s"]], t0)
     if layout.isb_systems and len(loop.clock):
         gnss_info["isb_estimated_m"] = isb_report(layout, loop)
     context = RunContext(trial, layout, init, t0, rate, {"lever": lever, "dt_imu": cfg.imu.time_offset_s}, gnss_info,
-                         imu_info, reference, ref_warnings, fixes)
+                         imu_info, reference, ref_warnings, fixes, carrier_report)
     return publish(cfg, config_text, context, loop, wall0, loop_s, config_path)
 
 

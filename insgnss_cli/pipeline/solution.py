@@ -59,6 +59,8 @@ def solution_columns(loop: LoopOutput, layout, windows: list, t0: float,
         "gnss_available": ~np.any([(loop.t >= t0 + a) & (loop.t < t0 + b) for a, b in windows], axis=0)
         if windows else np.ones(len(loop.t), dtype=bool),
     })  # fmt: skip
+    if loop.carrier_status is not None:  # gnss.carrier: 1 fixed, 2 float, 0 no carrier update
+        cols["carrier_status"] = loop.carrier_status.astype(np.uint8)
     if layout.estimated("sa"):
         cols["accel_scale"], cols["gyro_scale"] = sens[:, 12:15], sens[:, 15:18]
     configured = configured or {}

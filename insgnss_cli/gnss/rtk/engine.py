@@ -132,7 +132,7 @@ class _RoverSpp:
         return self.r_e[k], self.cov[k], int(self.n_used[k])
 
 
-def _check_base_position(base_obs, base_epochs, eph, glo_eph, r_base: np.ndarray, limit_m: float | None,
+def check_base_position(base_obs, base_epochs, eph, glo_eph, r_base: np.ndarray, limit_m: float | None,
                          alpha, beta) -> None:
     """Refuse a base position far from the base's own SPP (a wrong --base-position or header)."""
     if limit_m is None:
@@ -171,7 +171,7 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
     t_r = np.asarray(rover_epochs["t"], dtype=float)
     t_b = np.asarray(base_epochs["t"], dtype=float)
     if np.any(arcs.match_base(t_r, t_b, cfg.max_age_s)[0] >= 0):  # else prepare says so
-        _check_base_position(base_obs, base_epochs, eph, glo_eph, r_base, cfg.base_check_m, iono_alpha, iono_beta)
+        check_base_position(base_obs, base_epochs, eph, glo_eph, r_base, cfg.base_check_m, iono_alpha, iono_beta)
     inp = arcs.prepare(rover_obs, rover_epochs, base_obs, base_epochs, r_base, eph, glo_eph, cfg)
     warnings = inp.warnings
     plan, rov, zb, lam, omega, slots = inp.plan, inp.rov, inp.zb, inp.lam, inp.omega, inp.slots
@@ -254,7 +254,7 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
         col_iono = np.full(n_s, -1)
         col_iono[iono_sats] = 3 + len(amb_used) + np.arange(len(iono_sats))
         dd = ddm.build_dd(plan.system, var_sd, code_ok, phase_ok, refs_p, refs_c, cfg.code_phase_ratio)
-        em = _EpochModel(rov.sat_r[k], rov.cdt[k], omega, rov.psr[k], rov.phase[k], lam, zb.code[b], zb.phase[b],
+        em = DdEpochModel(rov.sat_r[k], rov.cdt[k], omega, rov.psr[k], rov.phase[k], lam, zb.code[b], zb.phase[b],
                          dd, col, col_iono, iono_scale)
         v0, H0, R0 = em.residuals(kf.x[idx])
         if not len(v0):
@@ -326,7 +326,7 @@ def _run_rtk(rover_obs: Mapping[str, np.ndarray], rover_epochs: Mapping[str, np.
 
 
 @dataclass
-class _EpochModel:
+class DdEpochModel:
     """The DD measurement model of one epoch on the state subset [r_e, active ambiguities]."""
 
     sat_r: np.ndarray

@@ -1,0 +1,219 @@
+"""RTK inside the INS filter: double-differenced phase and code against a base, with the single-differenced
+ambiguities (and, on long baselines, the single-differenced slant ionosphere) as states appended to the
+INS error state (``estimation.appended``).
+
+At each rover epoch with a base epoch within ``rtk.max_age_s`` (``gnss.rtk.arcs``):
+
+1. the arcs: an ambiguity used now that slipped at either receiver (``gnss.rtk.slips``), was unused
+   for ``rtk.max_gap_s`` or is new starts afresh from SD phase − SD code at the INS antenna
+   (σ ``rtk.sigma_ambiguity_init_cycles``, random walk ``rtk.ambiguity_noise_cycles_rt_s``);
+2. the DD model of the GNSS-only engine (``gnss.rtk.engine.DdEpochModel``) at the INS-predicted
+   antenna r̂_a = r̂ + Ĉl: z = h(x̂) − y on [r_a, appended states], so that the INS columns are
+   ∂h/∂r_a · ∂r_a/∂δx (``antenna.antenna_jacobians``) and the appended columns are the model's own
+   (λ on the ambiguities, ∓μ on the ionosphere);
+3. the INS as one more slip test: a DD phase row beyond ``gnss.carrier_slip_sigma`` σ of its joint
+   prediction (INS + ambiguities) restarts that satellite's ambiguity before the update (counted
+   in ``slips.ins``); the loop's per-row gate then screens what is left;
+4. after the update, ambiguity resolution on the filter's own covariance: the float [r_a, b] with
+   Cov = J P_joint Jᵀ (J = blockdiag(∂r_a/∂δx, I)), LAMBDA, partial AR, the wrong-fix guard and
+   the success-rate bound (``gnss.rtk.resolve``); a validated fix is fed back as fix-and-hold
+   pseudo-measurements T b = ǎ of σ ``rtk.hold_sigma_cycles`` (only the rows the filter knows less
+   well than that, ``arcs.loose_hold_rows``): the fixed solution conditions the INS through its
+   correlation with the ambiguities. The epoch is *fixed* when the fix's position σ (3D) is within
+   ``rtk.fix_max_sigma_m``.
+
+The DD model is linear in the appended states, so in the UKF they get no sigma points: the
+sigma points of the INS states give the DD innovations (``batch``) and the update is the joint
+linear one with the statistical linearisation of the INS part (``ekf.Innovation.joint``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from insgnss_cli.estimation.appended import AppendedStates
+from insgnss_cli.estimation.measurements.antenna import antenna, antenna_jacobians, antenna_parameters
+from insgnss_cli.estimation.measurements.carrier_log import FIXED, FLOAT, NONE, CarrierLog, carrier_summary
+from insgnss_cli.estimation.measurements.epoch import Epoch
+from insgnss_cli.estimation.states import StateLayout
+from insgnss_cli.gnss.rtk import arcs
+from insgnss_cli.gnss.rtk import dd as ddm
+from insgnss_cli.gnss.rtk.engine import DdEpochModel, RtkSettings
+from insgnss_cli.gnss.rtk.observations import N_SLOTS
+from insgnss_cli.gnss.rtk.resolve import resolve
+
+
+def _antenna_state(nav, omega_b, lever_b, sens, f_b, layout):
+    """(r̂_a, ∂r̂_a/∂δx (3, n)) of one INS state."""
+    lever, tau = antenna_parameters(sens, lever_b)
+    ant = antenna(nav, omega_b, lever, tau, f_b)
+    return ant.r_e, antenna_jacobians(ant, omega_b, lever, layout)[0]
+
+
+class RtkCarrier:
+    """The INS filter's RTK updates on one rover–base pair (module docstring)."""
+
+    def __init__(self, inp: arcs.PairInputs, cfg: RtkSettings, layout: StateLayout, lever_b: np.ndarray,
+                 slip_sigma: float) -> None:
+        self.inp, self.cfg, self.layout, self.lever, self.slip_sigma = inp, cfg, layout, lever_b, slip_sigma
+        self.n_s = len(inp.plan.sats)
+        self.states = AppendedStates(layout.n, self.n_s * (N_SLOTS + 1))
+        self.book = arcs.Arcs(inp, cfg.max_gap_s)
+        self.log = CarrierLog(slips=dict(inp.slip_counts))
+        self.iono_on: bool | None = None  # decided at the first epoch (baseline length)
+        self.sat_id = (inp.plan.system * 100 + inp.plan.prn).astype(np.int64)  # 100·system + PRN (tc.py)
+
+    def summary(self, windows: Sequence[tuple[float, float]], t0: float) -> dict:
+        return carrier_summary(self.log, "rtk", windows, t0)
+
+    def amb(self, s, f):
+        return np.asarray(s) * N_SLOTS + np.asarray(f)
+
+    def iono(self, s):
+        return self.n_s * N_SLOTS + np.asarray(s)
+
+    def epochs(self, t_true: np.ndarray, t_start: float, windows: Sequence[tuple[float, float]]) -> list[Epoch]:
+        """One loop epoch per rover epoch with a base epoch, at its true reception time ``t_true``;
+        those before ``t_start`` and inside the outage ``windows`` left out."""
+        out = []
+        for k in np.flatnonzero(self.inp.bidx >= 0):
+            tk = float(t_true[k])
+            if tk <= t_start or any(a <= tk < b for a, b in windows):
+                continue
+            model, after = self._bind(int(k), tk)
+            out.append(Epoch(tk, model, -1, per_row_gate=True, appended=True, after=after))
+        return out
+
+    # ------------------------------------------------------------------ one epoch
+    def _prepare(self, k: int, r_a: np.ndarray):
+        """Arcs, new ambiguities and ionosphere, the DD set and model at the antenna r_a (None: no DD)."""
+        inp, cfg, st = self.inp, self.cfg, self.states
+        b = int(inp.bidx[k])
+        code_ok, phase_ok = arcs.usable(inp, k, b, cfg.elevation_mask_rad)
+        all_amb = np.arange(self.n_s * N_SLOTS)
+        new, gone = self.book.step(k, b, float(inp.rov.t[k]), phase_ok, st.active[all_amb].reshape(self.n_s, N_SLOTS))
+        if gone.any():
+            st.drop(self.amb(*np.nonzero(gone)))
+        lam = inp.lam
+        zr = ddm.zero_diff(inp.rov.sat_r[k], inp.rov.cdt[k], inp.omega, r_a, inp.rov.psr[k], inp.rov.phase[k], lam)
+        sd_code0, sd_phase0 = zr.code - inp.zb.code[b], zr.phase - inp.zb.phase[b]
+        if new.any():
+            s_i, f_i = np.nonzero(new)
+            st.reset(self.amb(s_i, f_i), (sd_phase0[s_i, f_i] - sd_code0[s_i, f_i]) / lam[s_i, f_i],
+                     cfg.sigma_amb0_cycles, cfg.q_amb_cycles_rt_s)
+            self.log.resets += len(s_i)
+        baseline_m = float(np.linalg.norm(r_a - inp.r_base))
+        if self.iono_on is None:
+            self.iono_on = cfg.iono_estimate_above_m is not None and baseline_m > cfg.iono_estimate_above_m
+        iono_sats = np.flatnonzero(code_ok.any(axis=1)) if self.iono_on else np.zeros(0, dtype=np.int64)
+        if len(iono_sats):
+            fresh = arcs.fresh_iono(st.active[self.iono(iono_sats)], phase_ok[iono_sats], new[iono_sats])
+            if fresh.any():
+                st.reset(self.iono(iono_sats[fresh]), 0.0, max(cfg.iono_sigma_m_per_10km * baseline_m / 1e4, 1e-3),
+                         cfg.iono_noise_m_rt_s_per_10km * baseline_m / 1e4)
+        el = inp.zb.el[b]
+        var_sd = 2.0 * ddm.sd_variance(el, cfg.sigma_phase_m, cfg.sigma_phase_el_m,
+                                       cfg.sigma_phase_baseline_m_per_10km * baseline_m / 1e4)
+        refs_p = ddm.pick_references(inp.plan.system, el, phase_ok, inp.slots)
+        refs_c = ddm.pick_references(inp.plan.system, el, code_ok, inp.slots)
+        dd = ddm.build_dd(inp.plan.system, var_sd, code_ok, phase_ok, refs_p, refs_c, cfg.code_phase_ratio)
+        if not len(dd.sat):
+            return None
+        em = self._model(k, b, dd)
+        return em, (sd_code0, sd_phase0), np.flatnonzero(phase_ok.ravel())
+
+    def _model(self, k: int, b: int, dd: ddm.DdSet) -> DdEpochModel:
+        """The engine's DD model with the appended states in joint order as its columns 3..."""
+        inp, st = self.inp, self.states
+        c = st.cols()
+        pos = np.full(len(st.x), -1)
+        pos[c] = 3 + np.arange(len(c))
+        n_amb = self.n_s * N_SLOTS
+        return DdEpochModel(inp.rov.sat_r[k], inp.rov.cdt[k], inp.omega, inp.rov.psr[k], inp.rov.phase[k], inp.lam,
+                            inp.zb.code[b], inp.zb.phase[b], dd, pos[:n_amb], pos[n_amb:], inp.iono_scale)
+
+    def _joint_rows(self, em: DdEpochModel, r_a: np.ndarray, Hp: np.ndarray):
+        """(z, H, R) on the joint state: z = h(x̂) − y = −(y − h), H = [∂h/∂r_a Hp, ∂h/∂b]."""
+        v, He, R = em.residuals(np.concatenate((r_a, self.states.x[self.states.cols()])))
+        return -v, np.hstack((He[:, :3] @ Hp, He[:, 3:])), R
+
+    def _bind(self, k: int, t: float):
+        ctx: dict = {}
+
+        def model(nav, omega_b, clock, sens=None, f_b=None):
+            r_a, Hp = _antenna_state(nav, omega_b, self.lever, sens, f_b, self.layout)
+            prep = self._prepare(k, r_a)
+            if prep is None:
+                ctx.clear()
+                return None
+            em, (sd_code0, sd_phase0), amb_used = prep
+            z, H, R = self._joint_rows(em, r_a, Hp)
+            bad = self._slipped(z, H, R, em.dd)
+            if len(bad):  # the INS says these phases jumped: new arcs, then the model again
+                s_m, f_m = em.dd.sat[bad], em.dd.slot[bad]
+                lam = self.inp.lam[s_m, f_m]
+                self.states.reset(self.amb(s_m, f_m), (sd_phase0[s_m, f_m] - sd_code0[s_m, f_m]) / lam,
+                                  self.cfg.sigma_amb0_cycles, self.cfg.q_amb_cycles_rt_s)
+                self.log.count("ins", len(bad))
+                self.log.resets += len(bad)
+                em = self._model(k, int(self.inp.bidx[k]), em.dd)
+                z, H, R = self._joint_rows(em, r_a, Hp)
+            ctx.update(em=em, amb_used=amb_used, n_phase=int(em.dd.phase.sum()))
+            ids = self.sat_id[em.dd.sat]
+            kinds = [f"{'ddphase' if p else 'ddcode'}:{int(i)}" for p, i in zip(em.dd.phase, ids, strict=True)]
+            return z, H, R, kinds
+
+        def batch(navs, omega_b, clocks, senss=None, f_b=None):  # the UKF's sigma points (rows of the nominal)
+            em = ctx["em"]
+            lever, tau = antenna_parameters(senss, self.lever)
+            r_a = antenna(navs, omega_b, lever, tau, f_b).r_e
+            xb = self.states.x[self.states.cols()]
+            return np.array([-em.residuals(np.concatenate((r, xb)))[0] for r in r_a])
+
+        def after(nav, sens, P, omega_b, f_b, apply, accepted: bool):
+            if not ctx or not accepted or not ctx["n_phase"]:  # no phase update was applied
+                self.log.add(t, NONE)
+                return None
+            return self._resolve(k, t, ctx, nav, sens, P, omega_b, f_b, apply)
+
+        model.batch = batch
+        return model, after
+
+    def _slipped(self, z: np.ndarray, H: np.ndarray, R: np.ndarray, dd: ddm.DdSet) -> np.ndarray:
+        """DD phase rows beyond ``slip_sigma`` σ of their joint prediction (INS + appended states)."""
+        Pj, _ = self.states.joint(self.states.P_ins)
+        s = np.einsum("ij,jk,ik->i", H, Pj, H) + np.diag(R)
+        return np.flatnonzero(dd.phase & (np.abs(z) > self.slip_sigma * np.sqrt(s)))
+
+    def _resolve(self, k, t, ctx, nav, sens, P, omega_b, f_b, apply):
+        """AR on the posterior joint covariance, fix-and-hold into the filter (module docstring)."""
+        inp, cfg, st = self.inp, self.cfg, self.states
+        b = int(inp.bidx[k])
+        r_a, Hp = _antenna_state(nav, omega_b, self.lever, sens, f_b, self.layout)
+        Pj, c = st.joint(P)
+        n_b = len(c)
+        J = np.zeros((3 + n_b, Pj.shape[0]))
+        J[:3, : self.layout.n] = Hp
+        J[3:, self.layout.n :] = np.eye(n_b)
+        x_ar, P_ar = np.concatenate((r_a, st.x[c])), J @ Pj @ J.T
+        fixable, groups, el_c = arcs.ar_candidates(inp, k, b, ctx["amb_used"], cfg.ar_elevation_mask_rad)
+        pos = np.full(len(st.x), -1)
+        pos[c] = 3 + np.arange(n_b)
+        cand = pos[ctx["amb_used"][fixable]]
+        out = resolve(x_ar, 0.5 * (P_ar + P_ar.T), cand, groups, el_c, ctx["em"].normalised_phase_residuals, cfg.ar)
+        ratio = out.ratio if np.isfinite(out.ratio) else 999.0
+        if out.fix is None:
+            self.log.add(t, FLOAT, ratio)
+            return None
+        precise = np.sqrt(np.trace(out.fix.P_r)) <= cfg.fix_max_sigma_m
+        self.log.add(t, FIXED if precise else FLOAT, ratio)
+        T = out.fix.T
+        loose = arcs.loose_hold_rows(T, P_ar, cfg.hold_sigma_cycles)
+        if not loose.any():
+            return None
+        T_l = T[loose]
+        H = np.hstack((np.zeros((len(T_l), self.layout.n)), T_l[:, 3:]))
+        z = T_l @ x_ar - out.fix.a_int[loose]
+        return apply(z, H, np.eye(len(T_l)) * cfg.hold_sigma_cycles**2, ["hold"] * len(T_l))
