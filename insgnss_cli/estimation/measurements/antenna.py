@@ -129,3 +129,11 @@ def antenna_jacobians(ant: Antenna, omega_ib_b: np.ndarray, lever_b: np.ndarray,
             H_pos[:, layout["dt_imu"].start] = -ant.v_a
             H_vel[:, layout["dt_imu"].start] = -ant.acc
     return H_pos, H_vel
+
+
+def antenna_position(nav: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, sens: np.ndarray | None,
+                     f_ib_b: np.ndarray | None, layout: StateLayout) -> tuple[np.ndarray, np.ndarray]:
+    """(r̂_a, ∂r̂_a/∂δx (3, n)) of one INS state with its estimated lever arm and time offset."""
+    lever, tau = antenna_parameters(sens, lever_b)
+    ant = antenna(nav, omega_ib_b, lever, tau, f_ib_b)
+    return ant.r_e, antenna_jacobians(ant, omega_ib_b, lever, layout)[0]

@@ -34,7 +34,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from insgnss_cli.estimation.appended import AppendedStates
-from insgnss_cli.estimation.measurements.antenna import antenna, antenna_jacobians, antenna_parameters
+from insgnss_cli.estimation.measurements.antenna import antenna, antenna_parameters, antenna_position
 from insgnss_cli.estimation.measurements.carrier_log import FIXED, FLOAT, NONE, CarrierLog, carrier_summary
 from insgnss_cli.estimation.measurements.epoch import Epoch
 from insgnss_cli.estimation.states import StateLayout
@@ -43,13 +43,6 @@ from insgnss_cli.gnss.rtk import dd as ddm
 from insgnss_cli.gnss.rtk.engine import DdEpochModel, RtkSettings
 from insgnss_cli.gnss.rtk.observations import N_SLOTS
 from insgnss_cli.gnss.rtk.resolve import resolve
-
-
-def _antenna_state(nav, omega_b, lever_b, sens, f_b, layout):
-    """(r̂_a, ∂r̂_a/∂δx (3, n)) of one INS state."""
-    lever, tau = antenna_parameters(sens, lever_b)
-    ant = antenna(nav, omega_b, lever, tau, f_b)
-    return ant.r_e, antenna_jacobians(ant, omega_b, lever, layout)[0]
 
 
 class RtkCarrier:
@@ -143,7 +136,7 @@ class RtkCarrier:
         ctx: dict = {}
 
         def model(nav, omega_b, clock, sens=None, f_b=None):
-            r_a, Hp = _antenna_state(nav, omega_b, self.lever, sens, f_b, self.layout)
+            r_a, Hp = antenna_position(nav, omega_b, self.lever, sens, f_b, self.layout)
             prep = self._prepare(k, r_a)
             if prep is None:
                 ctx.clear()
@@ -191,7 +184,7 @@ class RtkCarrier:
         """AR on the posterior joint covariance, fix-and-hold into the filter (module docstring)."""
         inp, cfg, st = self.inp, self.cfg, self.states
         b = int(inp.bidx[k])
-        r_a, Hp = _antenna_state(nav, omega_b, self.lever, sens, f_b, self.layout)
+        r_a, Hp = antenna_position(nav, omega_b, self.lever, sens, f_b, self.layout)
         Pj, c = st.joint(P)
         n_b = len(c)
         J = np.zeros((3 + n_b, Pj.shape[0]))

@@ -171,7 +171,7 @@ def build_receiver(obs: Mapping[str, np.ndarray], epochs: Mapping[str, np.ndarra
     added = dense("half_cycle_added", False, bool) if "half_cycle_added" in obs else np.zeros(shape, bool)
     lli |= half_cycle_changes(have_phase, half, added)
     locktime = dense("locktime")
-    sat_r, cdt, ok = _sat_states(t, psr, plan, eph, glo_eph, margin_s)
+    sat_r, cdt, ok = sat_states(t, psr, plan, eph, glo_eph, margin_s)
     return Receiver(t, psr, phase, doppler, lli, half, locktime, sat_r, cdt, ok)
 
 
@@ -185,8 +185,10 @@ def half_cycle_changes(have_phase: np.ndarray, half: np.ndarray, added: np.ndarr
     return have_phase & had & ((take_previous(half, prev) & ~half) | (take_previous(added, prev) != added))
 
 
-def _sat_states(t, psr, plan: SignalPlan, eph, glo_eph, margin_s):
-    """Satellite ECEF position and c·clock at each receiver's transmit time (E, S)."""
+def sat_states(t, psr, plan: SignalPlan, eph, glo_eph, margin_s: float = 300.0, select_t: np.ndarray | None = None):
+    """Satellite ECEF position and c·clock at each receiver's transmit time (E, S), and where found;
+    the ephemeris chosen for the epoch's time, or for ``select_t`` (E,) when given (one ephemeris
+    set for both epochs of a time difference)."""
     n_e, n_s = psr.shape[:2]
     sat_r = np.full((n_e, n_s, 3), np.nan)
     cdt = np.full((n_e, n_s), np.nan)
@@ -195,10 +197,11 @@ def _sat_states(t, psr, plan: SignalPlan, eph, glo_eph, margin_s):
         p = np.where(np.isfinite(p), p, psr[:, :, f])
     ee, ss = np.nonzero(np.isfinite(p))
     sysv, prn, tt, pp = plan.system[ss], plan.prn[ss], t[ee], p[ee, ss]
+    ts = tt if select_t is None else np.asarray(select_t, dtype=float)[ee]
     kep = np.isin(sysv, list(KEPLER_CONSTANTS))
     if kep.any() and eph is not None and len(eph["prn"]):
         k = np.flatnonzero(kep)
-        idx, found = select_ephemeris(eph, sysv[k], prn[k], tt[k], margin_s)
+        idx, found = select_ephemeris(eph, sysv[k], prn[k], ts[k], margin_s)
         k, idx = k[found], idx[found]
         if len(k):
             _, st = transmit_state(eph, idx, tt[k], pp[k], False)
@@ -207,7 +210,7 @@ def _sat_states(t, psr, plan: SignalPlan, eph, glo_eph, margin_s):
     glo = sysv == SYSTEMS["GLONASS"]
     if glo.any() and glo_eph is not None and len(glo_eph["prn"]):
         k = np.flatnonzero(glo)
-        idx, found = glonass.select_glonass(glo_eph, prn[k], tt[k], margin_s)
+        idx, found = glonass.select_glonass(glo_eph, prn[k], ts[k], margin_s)
         k, idx = k[found], idx[found]
         if len(k):
             _, st = glonass.transmit_state(glo_eph, idx, tt[k], pp[k])
