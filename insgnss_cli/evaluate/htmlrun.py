@@ -30,7 +30,7 @@ from insgnss_cli.evaluate.htmlparts import (
     text_cell,
 )
 from insgnss_cli.evaluate.reasons import null_reason
-from insgnss_cli.evaluate.report import TABLE_COLUMNS, TABLE_ROWS, estimate_rows, report_value
+from insgnss_cli.evaluate.report import TABLE_COLUMNS, TABLE_ROWS, carrier_rows, estimate_rows, report_value
 
 # Rows of the error table: the report.md rows plus horizontal position and 3D velocity.
 ERROR_ROWS = (*TABLE_ROWS, ("Horizontal position (m)", "position_horizontal_m"),
@@ -39,6 +39,8 @@ COUPLING = {"lc": "loosely coupled", "tc": "tightly coupled"}
 INNOVATION_KINDS = {"pos_e": "GNSS position east", "pos_n": "GNSS position north", "pos_u": "GNSS position up",
                     "vel_e": "GNSS velocity east", "vel_n": "GNSS velocity north", "vel_u": "GNSS velocity up",
                     "psr": "Pseudorange", "dopp": "Doppler", "adr": "Carrier phase", "zupt": "Zero velocity",
+                    "ddphase": "Double-differenced phase", "ddcode": "Double-differenced code",
+                    "tdcp": "Time-differenced phase",
                     "nhc": "Non-holonomic"}
 VERDICT_WORDS = {"ok": "Healthy", "degraded": "Degraded", "diverged": "Diverged: the solution cannot be trusted"}
 UPDATE_LABELS = {"updates": "GNSS epochs with an update", "tested": "Epochs tested by the χ² gate",
@@ -405,10 +407,16 @@ def _raw_sections(report: Mapping) -> list[Section]:
     return out
 
 
+def _carrier_section(report: Mapping) -> list[Section]:
+    """gnss.carrier: fix rate, slips, re-fix after each outage, AR ratios (report.md's rows)."""
+    rows = [[text_cell(k), text_cell(v)] for k, v in carrier_rows(report)]
+    return [Section("carrier", "Carrier phase", [TableData(["", "Value"], rows)])] if rows else []
+
+
 def sections(report: Mapping, solution: Mapping[str, np.ndarray] | None) -> list[Section]:
     """The tables after the plots (see the module docstring)."""
     return [_error_section(report), _consistency_section(report), _measurement_section(report),
-            _estimates_section(report, solution), *_raw_sections(report)]
+            *_carrier_section(report), _estimates_section(report, solution), *_raw_sections(report)]
 
 
 def collect_warnings(report: Mapping) -> list[str]:

@@ -350,6 +350,32 @@ def _estimates_section(report: Mapping) -> list[str]:
     return lines + [f"- {n}" for n in (report.get("estimated") or {}).get("notes", [])]
 
 
+def carrier_rows(report: Mapping) -> list[list[str]]:
+    """report.json carrier as [what, value] rows (report.md and report.html): epoch fractions, slips,
+    re-fix after each outage, ratio statistics."""
+    c = report.get("carrier")
+    if not c:
+        return []
+    rows = [["mode", str(c["mode"])], ["carrier epochs", str(c["epochs"])],
+            ["fixed / float / no carrier update", f"{c['fixed_fraction']:.1%} / {c['float_fraction']:.1%} / "
+                                                  f"{c['none_fraction']:.1%}"],
+            ["slips found", ", ".join(f"{k} {v}" for k, v in c.get("slips", {}).items() if v) or "none"],
+            ["ambiguity restarts", str(c.get("ambiguity_resets", 0))]]
+    for (a, b), s, e in zip(c.get("outage_windows_s", []), c.get("refix_s", []), c.get("refix_epochs", []),
+                            strict=False):
+        rows.append([f"re-fix after the outage {a:.0f}–{b:.0f} s",
+                     "never" if s is None else f"{s:.1f} s ({e} epoch{'s' if e != 1 else ''})"])
+    r = c.get("ratio") or {}
+    if r:
+        rows.append(["AR ratio median (min–max)", f"{r['median']:.1f} ({r['min']:.1f}–{r['max']:.1f})"])
+    return rows
+
+
+def _carrier_section(report: Mapping) -> list[str]:
+    rows = carrier_rows(report)
+    return ["", "## Carrier phase", "", *_markdown_table(["", "Value"], rows)] if rows else []
+
+
 def _health_section(report: Mapping) -> list[str]:
     h = report.get("health")
     if not h:
@@ -376,7 +402,8 @@ def render_markdown(report: Mapping) -> str:
     if sm is not None:
         lines += ["", "## Smoothed solution (forward–backward)", "", *_markdown_table(header, _error_rows(sm))]
         lines += _outage_section(sm) + _nees_section(sm)
-    lines += _estimates_section(report) + _health_section(report) + _innovation_section(report)
+    lines += _carrier_section(report) + _estimates_section(report) + _health_section(report)
+    lines += _innovation_section(report)
     lines += ["", "## Timing", ""]
     lines += [timing_sentence(timing) + ".", ""]
     return "\n".join(lines)
