@@ -70,7 +70,19 @@ class LoopOutput:
         self.nodes = None
 
 
-def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initial, epochs: Sequence[Epoch],
+def run_filter(*args, appended: AppendedStates | None = None, **kwargs) -> LoopOutput:
+    """:func:`filter_loop`; with appended states on BLAS's one thread: their joint covariances are
+    ~100 × 100, where a multi-threaded BLAS spends more on waking its threads than on the products
+    (the RTK engine's reason too, gnss/rtk/engine.run_rtk)."""
+    if appended is None:
+        return filter_loop(*args, **kwargs)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1, user_api="blas"):
+        return filter_loop(*args, appended=appended, **kwargs)
+
+
+def filter_loop(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initial, epochs: Sequence[Epoch],
                layout: StateLayout, proc: np.ndarray, s: LoopSettings, t0: float,
                clock0: np.ndarray | None = None, ukf: tuple[float, float, float] | None = None,
                smooth: bool = False, progress: Callable[[float, float, int], None] | None = None,

@@ -20,7 +20,7 @@ from insgnss_cli.estimation.measurements.lc import LcMeasurement, enu_cov_to_ece
 from insgnss_cli.estimation.measurements.tc import TcModel, TcSettings, isb_systems_for, tc_epochs, tc_loop_epochs
 from insgnss_cli.gnss import corrections as corr
 from insgnss_cli.nav.earth import C_e_l, geodetic_to_ecef
-from insgnss_cli.pipeline.observations import gnss_choice, process_spp, selected_observations
+from insgnss_cli.pipeline.observations import carrier_observations, gnss_choice, process_spp, selected_observations
 from insgnss_cli.pipeline.reference import reference_datum_offset
 from insgnss_cli.schema import SYSTEM_NAMES
 from insgnss_cli.store import Trial
@@ -208,7 +208,8 @@ def tc_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, t0: float, sp
             near = col[np.isfinite(col)] if len(col) else col
         isb0.append(float(np.median(near)) if len(near) else 0.0)
     clock0 = np.concatenate((clock0, isb0))
-    carrier = carrier_setup(trial, cfg, layout, lever, obs, ep["t"], clock_at_tag, t_start, windows)
+    carrier = None if g.carrier == "none" else carrier_setup(
+        trial, cfg, layout, lever, carrier_observations(trial, cfg, t0), ep["t"], clock_at_tag, t_start, windows)
     return epochs, clock0, model, carrier, {"tc_epochs": len(epochs), "mask_deg": g.elevation_mask_deg,
                             "sigma_zenith_m": g.sigma_zenith_m,
                             "isb_systems": [SYSTEM_NAMES[x] for x in layout.isb_systems],

@@ -162,8 +162,8 @@ class RtkCarrier:
             em = ctx["em"]
             lever, tau = antenna_parameters(senss, self.lever)
             r_a = antenna(navs, omega_b, lever, tau, f_b).r_e
-            xb = self.states.x[self.states.cols()]
-            return np.array([-em.residuals(np.concatenate((r, xb)))[0] for r in r_a])
+            xs = np.concatenate((r_a[0], self.states.x[self.states.cols()]))  # the nominal (sigma point 0)
+            return -em.residuals_batch(r_a, xs)
 
         def after(nav, sens, P, omega_b, f_b, apply, accepted: bool):
             if not ctx or not accepted or not ctx["n_phase"]:  # no phase update was applied
@@ -177,7 +177,7 @@ class RtkCarrier:
     def _slipped(self, z: np.ndarray, H: np.ndarray, R: np.ndarray, dd: ddm.DdSet) -> np.ndarray:
         """DD phase rows beyond ``slip_sigma`` σ of their joint prediction (INS + appended states)."""
         Pj, _ = self.states.joint(self.states.P_ins)
-        s = np.einsum("ij,jk,ik->i", H, Pj, H) + np.diag(R)
+        s = np.sum((H @ Pj) * H, axis=1) + np.diag(R)
         return np.flatnonzero(dd.phase & (np.abs(z) > self.slip_sigma * np.sqrt(s)))
 
     def _resolve(self, k, t, ctx, nav, sens, P, omega_b, f_b, apply):

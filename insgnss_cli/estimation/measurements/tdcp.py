@@ -175,5 +175,5 @@ class TdcpCarrier:
     def _jumped(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Rows beyond ``slip_sigma`` σ of their joint prediction (INS + clone)."""
         Pj, _ = self.states.joint(self.states.P_ins)
-        s = np.einsum("ij,jk,ik->i", H, Pj, H) + np.diag(R)
+        s = np.sum((H @ Pj) * H, axis=1) + np.diag(R)
         return np.flatnonzero(np.abs(z) > self.s.slip_sigma * np.sqrt(s))

@@ -72,9 +72,9 @@ class DdSet:
     R: np.ndarray  # (M, M) m²
 
     def values(self, sd_code: np.ndarray, sd_phase: np.ndarray) -> np.ndarray:
-        """DD of single-differenced residuals (S, F): phase rows from sd_phase, code rows from sd_code."""
-        sd = np.where(self.phase, sd_phase[self.sat, self.slot], sd_code[self.sat, self.slot])
-        sd_ref = np.where(self.phase, sd_phase[self.ref, self.slot], sd_code[self.ref, self.slot])
+        """DD of single-differenced residuals (..., S, F): phase rows from sd_phase, code rows from sd_code."""
+        sd = np.where(self.phase, sd_phase[..., self.sat, self.slot], sd_code[..., self.sat, self.slot])
+        sd_ref = np.where(self.phase, sd_phase[..., self.ref, self.slot], sd_code[..., self.ref, self.slot])
         return sd - sd_ref
 
     def only_phase(self) -> DdSet:

@@ -376,6 +376,18 @@ class DdEpochModel:
         self._xs = xs.copy()
         return out
 
+    def residuals_batch(self, r_e: np.ndarray, xs: np.ndarray) -> np.ndarray:
+        """z − h of many positions r_e (M, 3), the other states at xs (the INS filter's UKF sigma points):
+        the ambiguity and ionosphere terms are linear and the same for every position."""
+        v_nominal = self.residuals(xs)[0]
+        geo = self._geometric(np.vstack((xs[None, :3], r_e)))
+        return geo[1:] - (geo[0] - v_nominal)
+
+    def _geometric(self, r_e: np.ndarray) -> np.ndarray:
+        """The DD of the zero-difference residuals at positions r_e (M, 3), no ambiguity or ionosphere."""
+        z = ddm.zero_diff(self.sat_r, self.cdt, self.omega, r_e[:, None, :], self.psr, self.phase, self.lam)
+        return self.dd.values(z.code - self.base_code, z.phase - self.base_phase)
+
     def normalised_phase_residuals(self, x_fix: np.ndarray) -> np.ndarray:
         """DD phase residuals over their σ at a (fixed) state, from the last linearisation (the
         model is linear to < 1e-7 m over a fix's step): the wrong-fix guard."""
