@@ -62,6 +62,13 @@ def process(
     console.print(f"health: [{colour}]{health['verdict']}[/{colour}]"
                   + (f" — {health['messages'][0]}" if health["verdict"] != "ok" and health["messages"] else ""),
                   highlight=False, soft_wrap=True)
+    c = res.report.get("carrier")
+    if c:  # gnss.carrier: what the phase gave, in one line
+        refix = [x for x in c["refix_epochs"] if x is not None]
+        console.print(f"carrier {c['mode']}: {c['fixed_fraction']:.1%} of {c['epochs']} epochs fixed, "
+                      f"{c['float_fraction']:.1%} float" + (f"; re-fixed after {len(refix)} of "
+                      f"{len(c['refix_epochs'])} outages, median {c['refix_median_epochs']:g} epochs"
+                      if c["refix_epochs"] and refix else ""), highlight=False, soft_wrap=True)
     smoothed = smoothed_view(res.report)
     console.print(rich_table(res.report, "forward" if smoothed else ""))
     if smoothed is not None:

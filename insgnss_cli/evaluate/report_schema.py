@@ -152,6 +152,33 @@ def report_schema() -> dict:
                          "description": "what the run dropped or doubted (reference epochs outside the physical "
                                         "range, a reference without an epoch in the solution span); the CLI prints "
                                         "them as warning: lines"},
+            "carrier": {
+                "type": "object",
+                "description": "gnss.carrier (tdcp or rtk; absent with none): what the carrier-phase updates did, "
+                               "over the carrier epochs of the run (docs/carrier.md)",
+                "required": ["mode", "epochs", "fixed_fraction", "float_fraction", "none_fraction"],
+                "properties": {
+                    "mode": {"enum": ["tdcp", "rtk"]},
+                    "epochs": INT, "fixed_epochs": INT, "float_epochs": INT, "ambiguity_resets": INT,
+                    "fixed_fraction": _num("epochs with a validated fix whose position σ is within "
+                                           "rtk.fix_max_sigma_m (carrier_status 1)"),
+                    "float_fraction": _num("epochs with a carrier update and no such fix (carrier_status 2; "
+                                           "every TDCP update)"),
+                    "none_fraction": _num("epochs without a carrier update (carrier_status 0)"),
+                    "slips": {"type": "object", "description": "slips found per test (rover and base): lli, "
+                              "locktime, geometry_free, melbourne_wubbena, doppler, ins (the INS prediction)"},
+                    "outage_windows_s": {"type": "array", "items": vector(("start", "end"), "s", "outage window")},
+                    "refix_s": {"type": "array", "items": NUM, "description": "per outage window: s from its end "
+                                "to the first fixed epoch (null: never fixed again)", "x-unit": "s",
+                                "x-order": ["one per outage_windows_s entry, in its order"]},
+                    "refix_epochs": {"type": "array", "items": {"type": ["integer", "null"]}, "description":
+                                     "per outage window: carrier epochs from its end to the first fixed one "
+                                     "(1 = the first epoch after it)"},
+                    "refix_median_epochs": _num("median of refix_epochs over the re-fixed outages"),
+                    "ratio": {"type": "object", "description": "LAMBDA ratio test s2/s1 of the last set tried "
+                              "per epoch: median, min, max"},
+                },
+            },
             "estimated": {
                 "type": "object",
                 "description": "filter.estimate: final value ± 1σ of each estimated parameter (from the smoothed "
