@@ -140,7 +140,7 @@ def filter_loop(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initi
         nonlocal threads_used
         t_from, k_next = cur[kernels.C_T], int(cur[kernels.C_K])
         if sigma is None or not np.isfinite(t_stop):
-            if appended is not None and nodes is None:
+            if appended is not None and nodes is None and phi.size:  # (the UKF's last step has no Φ)
                 phi[:, :] = np.eye(layout.n)  # (with nodes it restarts at every node, i.e. every epoch)
             propagate(t_stop, phi)
             if np.isfinite(t_stop):
