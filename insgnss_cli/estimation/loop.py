@@ -286,7 +286,8 @@ def filter_loop(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initi
     t_total = float(t[-1] - t_start)
     next_report = time.monotonic() + PROGRESS_EVERY_S
     for ep in epochs:
-        if ep.t <= t_start or ep.t < cur[kernels.C_T] or ep.t > t[-1]:
+        # the alignment epoch's own measurement initialized the state; its carrier phase did not (appended)
+        if ep.t < t_start or (ep.t == t_start and not ep.appended) or ep.t < cur[kernels.C_T] or ep.t > t[-1]:
             continue
         if progress is not None and time.monotonic() >= next_report:
             progress(float(ep.t - t_start), t_total, updates)

@@ -25,9 +25,9 @@ def check_carrier(cfg: Config) -> None:
 
 
 def carrier_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, obs, epoch_t: np.ndarray,
-                  clock_at_tag_m: np.ndarray, t_start: float, windows: list[tuple[float, float]]):
+                  clock_at_tag_m: np.ndarray, t_start: float, windows: list[tuple[float, float]], imu_dt_s: float):
     """The run's carrier updates (module docstring); ``obs`` the TC stage's selected observations,
-    ``clock_at_tag_m`` the SPP receiver clock at each trial epoch ``epoch_t``."""
+    ``clock_at_tag_m`` the SPP receiver clock at each trial epoch ``epoch_t``, ``imu_dt_s`` the IMU interval."""
     check_carrier(cfg)
     g = cfg.gnss
     if g.carrier == "none":
@@ -53,7 +53,7 @@ def carrier_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, obs, epo
         carrier = TdcpCarrier(obs, trial["gnss/epochs"].columns, eph, glo, layout, lever,
                               TdcpSettings(g.elevation_mask_deg * np.pi / 180.0, g.tdcp_sigma_m, g.carrier_slip_sigma,
                                            settings))
-    carrier.loop_epochs = carrier.epochs(t_true, t_start, windows)
+    carrier.loop_epochs = carrier.epochs(t_true, t_start, windows, imu_dt_s)
     return carrier
 
 

@@ -36,7 +36,8 @@ def run_epochs(trial: Trial, cfg: Config, layout: StateLayout, lever: np.ndarray
     clock0, tc_model, carrier = None, None, None
     check_carrier(cfg)
     if cfg.filter.coupling == "tc":
-        gnss, clock0, tc_model, carrier, tc_info = tc_setup(trial, cfg, layout, lever, t0, span, t_start)
+        gnss, clock0, tc_model, carrier, tc_info = tc_setup(trial, cfg, layout, lever, t0, span, t_start,
+                                                                 1.0 / imu_info["rate_hz"])
         gnss_info.update(tc_info)
     else:
         gnss = lc_epochs(meas, layout, lever, cfg.gnss.velocity_latency_s)

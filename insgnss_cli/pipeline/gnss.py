@@ -171,7 +171,8 @@ def tc_isb_systems(trial: Trial, cfg: Config) -> tuple[int, ...]:
     return isb_systems_for(gnss_choice(trial, cfg)[0])
 
 
-def tc_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, t0: float, span: float, t_start: float):
+def tc_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, t0: float, span: float, t_start: float,
+             imu_dt_s: float):
     """TC epochs at their true reception times (tag − SPP clock), the initial clock, info, the
     model behind the epochs (it counts the receiver clock steps it absorbed) and the carrier-phase
     updates of ``gnss.carrier`` (pipeline.carrier; None without)."""
@@ -209,7 +210,8 @@ def tc_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, t0: float, sp
         isb0.append(float(np.median(near)) if len(near) else 0.0)
     clock0 = np.concatenate((clock0, isb0))
     carrier = None if g.carrier == "none" else carrier_setup(
-        trial, cfg, layout, lever, carrier_observations(trial, cfg, t0), ep["t"], clock_at_tag, t_start, windows)
+        trial, cfg, layout, lever, carrier_observations(trial, cfg, t0), ep["t"], clock_at_tag, t_start, windows,
+        imu_dt_s)
     return epochs, clock0, model, carrier, {"tc_epochs": len(epochs), "mask_deg": g.elevation_mask_deg,
                             "sigma_zenith_m": g.sigma_zenith_m,
                             "isb_systems": [SYSTEM_NAMES[x] for x in layout.isb_systems],

@@ -35,7 +35,13 @@ import numpy as np
 
 from insgnss_cli.estimation.appended import AppendedStates
 from insgnss_cli.estimation.measurements.antenna import antenna, antenna_parameters, antenna_position
-from insgnss_cli.estimation.measurements.carrier_log import FIXED, FLOAT, NONE, CarrierLog, carrier_summary
+from insgnss_cli.estimation.measurements.carrier_log import (
+    FIXED,
+    FLOAT,
+    NONE,
+    CarrierLog,
+    carrier_summary,
+)
 from insgnss_cli.estimation.measurements.epoch import Epoch
 from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.gnss.rtk import arcs
@@ -67,14 +73,18 @@ class RtkCarrier:
     def iono(self, s):
         return self.n_s * N_SLOTS + np.asarray(s)
 
-    def epochs(self, t_true: np.ndarray, t_start: float, windows: Sequence[tuple[float, float]]) -> list[Epoch]:
+    def epochs(self, t_true: np.ndarray, t_start: float, windows: Sequence[tuple[float, float]],
+               imu_dt_s: float) -> list[Epoch]:
         """One loop epoch per rover epoch with a base epoch, at its true reception time ``t_true``;
         those before ``t_start`` and inside the outage ``windows`` left out."""
         out = []
         for k in np.flatnonzero(self.inp.bidx >= 0):
             tk = float(t_true[k])
-            if tk <= t_start or any(a <= tk < b for a, b in windows):
+            if tk < t_start - imu_dt_s or any(a <= tk < b for a, b in windows):
                 continue
+            # the alignment epoch (within one IMU interval before its sample): its phase at the alignment's
+            # time; the alignment used that epoch's single-point position, not its phase
+            tk = max(tk, t_start)
             model, after = self._bind(int(k), tk)
             out.append(Epoch(tk, model, -1, per_row_gate=True, appended=True, after=after))
         return out

@@ -82,12 +82,16 @@ class TdcpCarrier:
     def summary(self, windows: Sequence[tuple[float, float]], t0: float) -> dict:
         return carrier_summary(self.log, "tdcp", windows, t0)
 
-    def epochs(self, t_true: np.ndarray, t_start: float, windows: Sequence[tuple[float, float]]) -> list[Epoch]:
+    def epochs(self, t_true: np.ndarray, t_start: float, windows: Sequence[tuple[float, float]],
+               imu_dt_s: float) -> list[Epoch]:
         out = []
         for k in range(len(self.rov.t)):
             tk = float(t_true[k])
-            if tk <= t_start or any(a <= tk < b for a, b in windows):
+            if tk < t_start - imu_dt_s or any(a <= tk < b for a, b in windows):
                 continue
+            # the alignment epoch (within one IMU interval before its sample): its phase at the alignment's
+            # time; the alignment used that epoch's single-point position, not its phase
+            tk = max(tk, t_start)
             model, after = self._bind(k, tk)
             out.append(Epoch(tk, model, -1, per_row_gate=True, appended=True, after=after))
         return out
