@@ -14,6 +14,10 @@ from insgnss_cli.convert import Sources, convert
 from insgnss_cli.schema import Group, make_group
 from insgnss_cli.store import Trial, write_trial
 
+# GEONET 0759 (rover) / 3040 (base), ../shared/data/rinex-samples/README.md
+R_BASE_3040 = np.array([-3978241.958, 3382840.234, 3649900.853])  # RTKLIB rnx2rtkp test OPTS1
+R_STATIC_0759 = np.array([-3976219.1872, 3382371.6049, 3652511.1422])  # RTKLIB's static solution of 0759
+
 
 def rover_base_trial(dest: Path, rover: list[Path], base: Path, r_base_e, nav: list[Path] = (),
                      edit_base: Callable[[dict, dict], tuple[dict, dict]] | None = None) -> Path:

@@ -27,9 +27,9 @@ from insgnss_cli.calibrate.mounting import C_of_rpy, turned_mounting
 from insgnss_cli.calibrate.run import run_calibration
 from insgnss_cli.config import Config
 from insgnss_cli.evaluate.health import assess
-from tests.conftest import ROOT, assert_no_internals, shared_file, write_config
+from tests.carrier_trials import walk_config
+from tests.conftest import ROOT, assert_no_internals
 
-WALK = "rtklibexplorer-gnss-imu/walk_0827"
 SAMPLE = ROOT / "sample_logs"
 
 
@@ -39,15 +39,6 @@ def cli(*args: str) -> subprocess.CompletedProcess:
 
 def _wrap(deg: float) -> float:
     return (deg + 180.0) % 360.0 - 180.0
-
-
-def _walk_config(folder: Path, **sections) -> Path:
-    """configs/rtklibexplorer-walk-tc.yaml with the data paths of shared_file and ``sections`` merged."""
-    data = yaml.safe_load((ROOT / "configs" / "rtklibexplorer-walk-tc.yaml").read_text())
-    data["trial"]["novatel"] = [str(shared_file(f"{WALK}/gnss_1730.ubx"))]
-    data["trial"]["imu_text"]["path"] = str(shared_file(f"{WALK}/imu_1730.csv"))
-    data["trial"]["reference_file"]["path"] = str(shared_file(f"{WALK}/gnss_1730_sf.pos"))
-    return write_config(folder / "walk.yaml", data, sections)
 
 
 # ------------------------------------------------------------------ simulated walk (no data needed)
@@ -101,7 +92,7 @@ def test_simulated_walk_mounting_yaw_from_the_acceleration_directions(simulated_
 @pytest.fixture(scope="module")
 def walk_calibration(tmp_path_factory):
     folder = tmp_path_factory.mktemp("walkcal")
-    cfg = _walk_config(folder)
+    cfg = walk_config(folder)
     out = folder / "cal"
     res = cli("calibrate", str(cfg), "--set", "imu.mounting_rpy_deg=[0,0,0]", "--set", f"output.dir={out}")
     assert res.returncode == 0, res.stdout + res.stderr
@@ -151,7 +142,7 @@ def test_walk_processed_with_the_calibrated_mounting(walk_calibration, tmp_path)
 def test_walk_with_the_default_mounting_hints_the_value_to_write(tmp_path, coupling, states, verdict):
     """TC stays consistent with any yaw (its heading is then the IMU's y axis'), LC degrades: both
     say the mounting to try, composed with the configured one."""
-    cfg = _walk_config(tmp_path, filter={"kind": "ekf", "coupling": coupling, "states": states},
+    cfg = walk_config(tmp_path, filter={"kind": "ekf", "coupling": coupling, "states": states},
                        imu={"mounting_rpy_deg": [0.0, 0.0, 0.0]})
     data = yaml.safe_load(cfg.read_text())
     del data["alignment"]  # a new user's config: the default alignment

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import h5py
 import numpy as np
 import pytest
 import yaml
@@ -15,13 +14,13 @@ import yaml
 from insgnss_cli.commands.rtk import rtk_config, write_rtk
 from insgnss_cli.config import load_config
 from insgnss_cli.nav.earth import geodetic_to_ecef
-from insgnss_cli.nav.frames import quat_to_dcm
 from insgnss_cli.pipeline import run
 from insgnss_cli.pipeline.rtk import run_trial
 from insgnss_cli.simulate.run import run_scenario
 from insgnss_cli.simulate.scenario import Scenario
 from insgnss_cli.store import Trial
 from insgnss_cli.yamlio import parse_model
+from tests.carrier_trials import antenna_truth_e
 
 SCENARIO = {
     "seed": 5,
@@ -79,15 +78,7 @@ def test_dual_frequency_fix_holds_while_driving_and_is_right(trial):
     every fixed epoch is within 5 cm of the true antenna at its reception time."""
     g = Trial(trial)["gnss/rtk"]
     status, t_tag = np.asarray(g["status"]), np.asarray(g["t"])
-    with h5py.File(trial.parent / "truth.h5", "r") as f:
-        tr = f["truth"]
-        t, r, q = tr["t"][()], tr["r_e"][()], tr["q_b_e"][()]
-        tags, true = tr["gnss"]["t_tag"][()], tr["gnss"]["t_true"][()]
-    t_rx = np.interp(t_tag, tags, true)
-    k = np.clip(np.searchsorted(t, t_rx), 0, len(t) - 1)
-    lever = np.array(SCENARIO["gnss"]["lever_arm_m"])
-    antenna = np.array([np.interp(t_rx, t, r[:, i]) for i in range(3)]).T + np.einsum(
-        "nij,j->ni", np.array([quat_to_dcm(qq) for qq in q[k]]), lever)
+    antenna = antenna_truth_e(trial.parent / "truth.h5", t_tag, SCENARIO["gnss"]["lever_arm_m"])
     err = np.linalg.norm(geodetic_to_ecef(np.asarray(g["lat"]), np.asarray(g["lon"]), np.asarray(g["h"])) - antenna,
                          axis=1)
     fixed = status == 1

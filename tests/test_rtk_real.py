@@ -16,10 +16,8 @@ from insgnss_cli.nav import earth
 from insgnss_cli.pipeline.rtk import lc_columns, rtk_lc_columns, run_trial
 from insgnss_cli.store import Trial
 from tests.conftest import shared_file
-from tests.rtk_trials import rover_base_trial
+from tests.rtk_trials import R_BASE_3040, R_STATIC_0759, rover_base_trial
 
-R_BASE_3040 = np.array([-3978241.958, 3382840.234, 3649900.853])  # RTKLIB rnx2rtkp test OPTS1
-R_STATIC_0759 = np.array([-3976219.1872, 3382371.6049, 3652511.1422])  # RTKLIB's static solution of 0759
 R_MASTER_YAMATOGAWA = np.array([-3749943.5172, 3683398.2394, 3600629.5295])  # its RINEX header
 
 

@@ -5,7 +5,7 @@
 # Rover and base: GPS L1C/A + L2C, Galileo E1 + E5a, BeiDou B1I + B2I, GLONASS L1 + L2, 1 Hz;
 # strong code multipath and carrier multipath on the rover. IMU: ADIS16488 preset at 200 Hz.
 #
-#   insgnss simulate configs/scenarios/urban-rtk-drive.yaml -o build/urban-rtk-drive
+#   insgnss simulate configs/scenarios/urban-rtk-drive.yaml -o build/urban-rtk
 seed: 20261225
 start: {lat_deg: 30.5928, lon_deg: 114.3055, h_m: 35.0, heading_deg: 80.0, gps_week: 2300, sow_s: 405000.0}
 motion:
