@@ -12,8 +12,9 @@ rover's GNSS epochs (the forward filter's row at or after each epoch; tests/carr
 * fixed / float / no-carrier fractions (of every rover epoch, outages included) and the same for
   ``insgnss rtk``;
 * horizontal RMS over the fixed epochs, and wrong fixes: fixed epochs > 5 cm (3D) from the truth;
-* re-fix after each outage: epochs from the first epoch after the outage to the first fixed one
-  (0 = fixed at once), the median, and the GNSS-only figure;
+* re-fix after each outage: the epochs after it up to the first fixed one (1 = fixed at the first
+  epoch back, as report.json carrier.refix_epochs counts), their median (an outage never re-fixed
+  before the next counts as infinite, where report.json leaves it out), and the GNSS-only figures;
 * position NEES (3 dof, the solution's 3×3 block) inside its two-sided 95 % χ² interval: fraction
   of the fixed epochs;
 * smoothed horizontal RMS over the same fixed epochs and over every epoch.

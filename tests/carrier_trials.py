@@ -146,10 +146,17 @@ def static_reference(t: np.ndarray, r_e: np.ndarray) -> dict:
 
 
 def epoch_scores(solution: dict, reference: dict, epoch_t: np.ndarray) -> EpochScores:
-    """Score the solution at the GNSS epochs ``epoch_t``: the first solution row at or after each epoch
-    (its carrier update), its error against ``reference`` interpolated to that row's time."""
+    """Score the solution at the GNSS epochs tagged ``epoch_t`` (receiver time): the filter updates at
+    each epoch's reception time, tag − clock bias / c (the solution's own clock_bias), and a row's
+    carrier_status is that of the last update at or before it; so each epoch is scored at the first
+    solution row at or after its reception time, against ``reference`` interpolated to that row."""
+    from insgnss_cli.gnss.ephemeris import C_LIGHT
+
     t_sol = np.asarray(solution["t"], dtype=float)
-    k = np.clip(np.searchsorted(t_sol, np.asarray(epoch_t, dtype=float) - 1e-6), 0, len(t_sol) - 1)
+    epoch_t = np.asarray(epoch_t, dtype=float)
+    clock_m = np.interp(epoch_t, t_sol, np.asarray(solution["clock_bias"], dtype=float)) \
+        if "clock_bias" in solution else np.zeros(len(epoch_t))
+    k = np.clip(np.searchsorted(t_sol, epoch_t - clock_m / C_LIGHT), 0, len(t_sol) - 1)
     rows = {name: np.asarray(v)[k] for name, v in solution.items() if np.ndim(v) and len(v) == len(t_sol)}
     ref_t = np.asarray(reference["t"], dtype=float)
     ref = {"t": t_sol[k]}
@@ -172,16 +179,16 @@ def epoch_scores(solution: dict, reference: dict, epoch_t: np.ndarray) -> EpochS
 
 
 def refix_epochs(epoch_t: np.ndarray, fixed: np.ndarray, windows: Sequence[tuple[float, float]]) -> list[int | None]:
-    """Per outage window (absolute GPS s): how many epochs after the window's end come before the
-    first fixed one (0 = the first epoch after the outage is fixed), None when never re-fixed
-    before the next window."""
+    """Per outage window (absolute GPS s): the count of epochs after the window's end up to and including
+    the first fixed one (1 = the first epoch after the outage is fixed, as report.json
+    carrier.refix_epochs counts), None when never re-fixed before the next window."""
     epoch_t = np.asarray(epoch_t, dtype=float)
     out: list[int | None] = []
     for i, (_, end) in enumerate(windows):
         nxt = windows[i + 1][0] if i + 1 < len(windows) else np.inf
         after = np.flatnonzero((epoch_t >= end) & (epoch_t < nxt))
         hit = np.flatnonzero(np.asarray(fixed)[after])
-        out.append(int(hit[0]) if len(hit) else None)
+        out.append(int(hit[0]) + 1 if len(hit) else None)
     return out
 
 
@@ -199,6 +206,13 @@ def geonet_config(folder: Path, trial: Path, kind: str, carrier: str, name: str,
     return write_config(folder / f"{name}.yaml", data, sections)
 
 
+def reception_times(truth_h5: Path, t_tag: np.ndarray) -> np.ndarray:
+    """True reception times (GPS s) of the simulated rover epochs tagged ``t_tag`` (receiver clock)."""
+    with h5py.File(truth_h5, "r") as f:
+        g = f["truth"]["gnss"]
+        return np.interp(np.asarray(t_tag, dtype=float), g["t_tag"][()], g["t_true"][()])
+
+
 def antenna_truth_e(truth_h5: Path, t_tag: np.ndarray, lever_arm_b: Sequence[float]) -> np.ndarray:
     """The simulated antenna (ECEF, m) at the true reception times of the rover's epochs tagged ``t_tag``:
     the IMU truth interpolated there plus ``C_b_e l_b`` (thesis §4.2) — what a GNSS-only solution is
@@ -208,8 +222,7 @@ def antenna_truth_e(truth_h5: Path, t_tag: np.ndarray, lever_arm_b: Sequence[flo
     with h5py.File(truth_h5, "r") as f:
         tr = f["truth"]
         t, r, q = tr["t"][()], tr["r_e"][()], tr["q_b_e"][()]
-        tags, true = tr["gnss"]["t_tag"][()], tr["gnss"]["t_true"][()]
-    t_rx = np.interp(np.asarray(t_tag, dtype=float), tags, true)
+    t_rx = reception_times(truth_h5, t_tag)
     k = np.clip(np.searchsorted(t, t_rx), 0, len(t) - 1)
     C_b_e = np.array([quat_to_dcm(qq) for qq in q[k]])
     return np.array([np.interp(t_rx, t, r[:, i]) for i in range(3)]).T + C_b_e @ np.asarray(lever_arm_b, dtype=float)
