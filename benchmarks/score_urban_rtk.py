@@ -11,7 +11,7 @@ rover's GNSS epochs (the forward filter's row at or after each epoch; tests/carr
 
 * fixed / float / no-carrier fractions (of every rover epoch, outages included) and the same for
   ``insgnss rtk``;
-* horizontal RMS over the fixed epochs, and wrong fixes: fixed epochs > 5 cm (3D) from the truth;
+* horizontal RMS over the fixed epochs (and over every epoch), and wrong fixes: fixed epochs > 5 cm (3D) from the truth;
 * re-fix after each outage: the epochs after it up to the first fixed one (1 = fixed at the first
   epoch back, as report.json carrier.refix_epochs counts), their median (an outage never re-fixed
   before the next counts as infinite, where report.json leaves it out), and the GNSS-only figures;
@@ -108,7 +108,8 @@ def score_run(run_dir: Path, trial: Path, truth: Path, windows: list[tuple[float
     out = {"run": str(run_dir), "filter": report["filter"], **_fractions(fwd.status),
            "horizontal_rms_fixed_m": _rms(fwd.horizontal_m[fixed]),
            "horizontal_max_fixed_m": float(np.max(fwd.horizontal_m[fixed])) if fixed.any() else None,
-           "wrong_fixes": int((np.linalg.norm(fwd.pos_enu_m[fixed], axis=1) > WRONG_FIX_M).sum())}
+           "wrong_fixes": int((np.linalg.norm(fwd.pos_enu_m[fixed], axis=1) > WRONG_FIX_M).sum()),
+           "horizontal_rms_m": _rms(fwd.horizontal_m[np.isfinite(fwd.horizontal_m)])}
     refix = refix_epochs(epochs, fixed, windows)
     out.update(refix_epochs=refix, refix_median_epochs=_median(refix))
     nees = nees_consistency(fwd.nees_pos[fixed], 3)
@@ -165,7 +166,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{f['kind'].upper()} {f['coupling'].upper()} {f['states']} ({run_dir}): fixed {r['fixed']} of "
               f"{r['epochs']} ({100 * r['fixed_fraction']:.1f} %, float {100 * r['float_fraction']:.1f} %), "
               f"horizontal RMS over fixed {_fmt(r['horizontal_rms_fixed_m'], ' cm', 100)} (max "
-              f"{_fmt(r['horizontal_max_fixed_m'], ' cm', 100)}), wrong fixes {r['wrong_fixes']}, re-fix "
+              f"{_fmt(r['horizontal_max_fixed_m'], ' cm', 100)}; every epoch "
+              f"{_fmt(r['horizontal_rms_m'], ' cm', 100)}), "
+              f"wrong fixes {r['wrong_fixes']}, re-fix "
               f"{r['refix_epochs']} epochs (median {_fmt(r['refix_median_epochs'])}), position NEES inside 95 % on "
               f"{100 * r['nees_position_fraction_fixed']:.1f} % of fixed (mean {r['nees_position_mean_fixed']:.2f}), "
               f"smoothed horizontal RMS over fixed {_fmt(r.get('smoothed_horizontal_rms_fixed_m'), ' cm', 100)} / "

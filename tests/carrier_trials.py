@@ -147,15 +147,17 @@ def static_reference(t: np.ndarray, r_e: np.ndarray) -> dict:
 
 def epoch_scores(solution: dict, reference: dict, epoch_t: np.ndarray) -> EpochScores:
     """Score the solution at the GNSS epochs tagged ``epoch_t`` (receiver time): the filter updates at
-    each epoch's reception time, tag − clock bias / c (the solution's own clock_bias), and a row's
-    carrier_status is that of the last update at or before it; so each epoch is scored at the first
-    solution row at or after its reception time, against ``reference`` interpolated to that row."""
+    each epoch's reception time, tag − clock bias / c, and a row's carrier_status is that of the last
+    update at or before it; so each epoch is scored at the first solution row at or after its
+    reception time, against ``reference`` interpolated to that row. The clock bias is the solution's
+    own, of its first row more than 2 ms after the tag (after the update: a receiver's millisecond
+    clock step is in it)."""
     from insgnss_cli.gnss.ephemeris import C_LIGHT
 
     t_sol = np.asarray(solution["t"], dtype=float)
     epoch_t = np.asarray(epoch_t, dtype=float)
-    clock_m = np.interp(epoch_t, t_sol, np.asarray(solution["clock_bias"], dtype=float)) \
-        if "clock_bias" in solution else np.zeros(len(epoch_t))
+    after = np.clip(np.searchsorted(t_sol, epoch_t + 0.002), 0, len(t_sol) - 1)
+    clock_m = np.asarray(solution["clock_bias"], dtype=float)[after] if "clock_bias" in solution else 0.0
     k = np.clip(np.searchsorted(t_sol, epoch_t - clock_m / C_LIGHT), 0, len(t_sol) - 1)
     rows = {name: np.asarray(v)[k] for name, v in solution.items() if np.ndim(v) and len(v) == len(t_sol)}
     ref_t = np.asarray(reference["t"], dtype=float)
