@@ -11,7 +11,9 @@ rover's GNSS epochs (the forward filter's row at or after each epoch; tests/carr
 
 * fixed / float / no-carrier fractions (of every rover epoch, outages included) and the same for
   ``insgnss rtk``;
-* horizontal RMS over the fixed epochs (and over every epoch), and wrong fixes: fixed epochs > 5 cm (3D) from the truth;
+* horizontal RMS over the fixed epochs (and over every epoch) of the solution (the IMU point) and of its
+  antenna point r + C_b_e l; wrong fixes: fixed epochs whose antenna point is > 5 cm (3D) from the true
+  antenna (the IMU point's count beside: it adds the attitude error × the lever arm);
 * re-fix after each outage: the epochs after it up to the first fixed one (1 = fixed at the first
   epoch back, as report.json carrier.refix_epochs counts), their median (an outage never re-fixed
   before the next counts as infinite, where report.json leaves it out), and the GNSS-only figures;
@@ -98,17 +100,22 @@ def gnss_only(trial: Path, truth: Path, windows: list[tuple[float, float]], leve
     return out
 
 
-def score_run(run_dir: Path, trial: Path, truth: Path, windows: list[tuple[float, float]]) -> dict:
-    """The filter's figures of one run folder."""
+def score_run(run_dir: Path, trial: Path, truth: Path, windows: list[tuple[float, float]], lever: list[float]) -> dict:
+    """The filter's figures of one run folder: at the IMU point (the solution) and, for the wrong fixes,
+    at the antenna (the fixed point; the IMU point adds its attitude error × the lever arm)."""
     epochs = Trial(trial)["gnss/epochs"]["t"]
     reference = truth_reference(truth)
-    fwd = epoch_scores(solution_columns(run_dir, "forward"), reference, epochs)
+    forward = solution_columns(run_dir, "forward")
+    fwd = epoch_scores(forward, reference, epochs)
+    ant = epoch_scores(forward, truth_reference(truth, lever), epochs, lever)
     fixed = fwd.status == CARRIER_FIXED
     report = json.loads((run_dir / "report.json").read_text())
     out = {"run": str(run_dir), "filter": report["filter"], **_fractions(fwd.status),
            "horizontal_rms_fixed_m": _rms(fwd.horizontal_m[fixed]),
            "horizontal_max_fixed_m": float(np.max(fwd.horizontal_m[fixed])) if fixed.any() else None,
-           "wrong_fixes": int((np.linalg.norm(fwd.pos_enu_m[fixed], axis=1) > WRONG_FIX_M).sum()),
+           "antenna_horizontal_rms_fixed_m": _rms(ant.horizontal_m[fixed]),
+           "wrong_fixes": int((np.linalg.norm(ant.pos_enu_m[fixed], axis=1) > WRONG_FIX_M).sum()),
+           "imu_point_beyond_5cm_fixed": int((np.linalg.norm(fwd.pos_enu_m[fixed], axis=1) > WRONG_FIX_M).sum()),
            "horizontal_rms_m": _rms(fwd.horizontal_m[np.isfinite(fwd.horizontal_m)])}
     refix = refix_epochs(epochs, fixed, windows)
     out.update(refix_epochs=refix, refix_median_epochs=_median(refix))
@@ -124,13 +131,13 @@ def score_run(run_dir: Path, trial: Path, truth: Path, windows: list[tuple[float
     return out
 
 
-def verdicts(run: dict, gnss: dict) -> dict[str, bool]:
-    """The issue's targets, each true when met."""
-    med = run["refix_median_epochs"]
+def verdicts(run: dict, gnss: dict) -> dict[str, bool | None]:
+    """The issue's targets, each true when met (None: does not apply, a trial without outages)."""
+    med = run["refix_median_epochs"] if run["refix_epochs"] else None
     return {"horizontal RMS over fixed <= 2 cm": (run["horizontal_rms_fixed_m"] or np.inf) <= 0.02,
             "no wrong fix (> 5 cm)": run["wrong_fixes"] == 0,
             "fixed fraction >= GNSS-only + 10 points": run["fixed_fraction"] >= gnss["fixed_fraction"] + 0.10,
-            "median re-fix <= 2 epochs": med is not None and med <= 2,
+            "median re-fix <= 2 epochs": None if not run["refix_epochs"] else med is not None and med <= 2,
             "position NEES inside 95 % on >= 90 % of fixed": run["nees_position_fraction_fixed"] >= 0.90,
             "smoothed horizontal RMS <= 1 cm": (run.get("smoothed_horizontal_rms_fixed_m") or np.inf) <= 0.01}
 
@@ -159,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
           f"re-fix after the outages {gnss['refix_epochs']} epochs (median {_fmt(gnss['refix_median_epochs'])})")
     scores, failed = {"gnss_only": gnss, "runs": []}, 0
     for run_dir in args.runs:
-        r = score_run(run_dir, trial, truth, windows)
+        r = score_run(run_dir, trial, truth, windows, sc["gnss"]["lever_arm_m"])
         r["targets"] = verdicts(r, gnss)
         scores["runs"].append(r)
         f = r["filter"]
@@ -168,14 +175,15 @@ def main(argv: list[str] | None = None) -> int:
               f"horizontal RMS over fixed {_fmt(r['horizontal_rms_fixed_m'], ' cm', 100)} (max "
               f"{_fmt(r['horizontal_max_fixed_m'], ' cm', 100)}; every epoch "
               f"{_fmt(r['horizontal_rms_m'], ' cm', 100)}), "
-              f"wrong fixes {r['wrong_fixes']}, re-fix "
+              f"antenna {_fmt(r['antenna_horizontal_rms_fixed_m'], ' cm', 100)}, wrong fixes (antenna > 5 cm) "
+              f"{r['wrong_fixes']} (IMU point > 5 cm: {r['imu_point_beyond_5cm_fixed']}), re-fix "
               f"{r['refix_epochs']} epochs (median {_fmt(r['refix_median_epochs'])}), position NEES inside 95 % on "
               f"{100 * r['nees_position_fraction_fixed']:.1f} % of fixed (mean {r['nees_position_mean_fixed']:.2f}), "
               f"smoothed horizontal RMS over fixed {_fmt(r.get('smoothed_horizontal_rms_fixed_m'), ' cm', 100)} / "
               f"all epochs {_fmt(r.get('smoothed_horizontal_rms_m'), ' cm', 100)}")
         for name, ok in r["targets"].items():
-            print(f"  {'met ' if ok else 'MISS'} {name}")
-            failed += not ok
+            print(f"  {'n/a ' if ok is None else 'met ' if ok else 'MISS'} {name}")
+            failed += ok is False
     if args.json:
         args.json.write_text(json.dumps(scores, indent=1, default=float))
     return 1 if failed else 0

@@ -129,11 +129,18 @@ def solution_columns(run_dir: Path, group: str = "forward") -> dict:
     return dict(groups[group].columns)
 
 
-def truth_reference(truth_h5: Path) -> dict:
-    """The simulator's truth of the IMU (body origin) as reference columns of errors_vs_reference."""
+def truth_reference(truth_h5: Path, lever_arm_b: Sequence[float] | None = None) -> dict:
+    """The simulator's truth as reference columns of errors_vs_reference: of the IMU (body origin), or
+    with ``lever_arm_b`` of the antenna, r_e + C_b_e l_b (thesis §4.2; its velocity stays the IMU's)."""
+    from insgnss_cli.nav.frames import quat_to_dcm
+
     with h5py.File(truth_h5, "r") as f:
         tr = f["truth"]
-        return {k: tr[k][()] for k in ("t", "lat", "lon", "h", "v_enu", "roll", "pitch", "heading")}
+        ref = {k: tr[k][()] for k in ("t", "lat", "lon", "h", "v_enu", "roll", "pitch", "heading")}
+        if lever_arm_b is not None:
+            r_ant = tr["r_e"][()] + quat_to_dcm(tr["q_b_e"][()]) @ np.asarray(lever_arm_b, dtype=float)
+            ref["lat"], ref["lon"], ref["h"] = earth.ecef_to_geodetic(r_ant)
+    return ref
 
 
 def static_reference(t: np.ndarray, r_e: np.ndarray) -> dict:
@@ -145,13 +152,17 @@ def static_reference(t: np.ndarray, r_e: np.ndarray) -> dict:
             "v_enu": np.zeros((n, 3)), "roll": nan, "pitch": nan, "heading": nan}
 
 
-def epoch_scores(solution: dict, reference: dict, epoch_t: np.ndarray) -> EpochScores:
+def epoch_scores(solution: dict, reference: dict, epoch_t: np.ndarray,
+                 lever_arm_b: Sequence[float] | None = None) -> EpochScores:
     """Score the solution at the GNSS epochs tagged ``epoch_t`` (receiver time): the filter updates at
     each epoch's reception time, tag − clock bias / c, and a row's carrier_status is that of the last
     update at or before it; so each epoch is scored at the first solution row at or after its
     reception time, against ``reference`` interpolated to that row. The clock bias is the solution's
     own, of its first row more than 2 ms after the tag (after the update: a receiver's millisecond
-    clock step is in it)."""
+    clock step is in it). With ``lever_arm_b`` the errors are those of the solution's antenna point
+    r + C_b_e l_b against an antenna ``reference`` (:func:`truth_reference` with the lever arm): what
+    a carrier fix determines, free of the IMU point's attitude × lever-arm error; NEES is then NaN
+    (the solution's σ are the IMU point's)."""
     from insgnss_cli.gnss.ephemeris import C_LIGHT
 
     t_sol = np.asarray(solution["t"], dtype=float)
@@ -168,12 +179,14 @@ def epoch_scores(solution: dict, reference: dict, epoch_t: np.ndarray) -> EpochS
     for name in ("roll", "pitch", "heading"):
         ref[name] = np.full(len(k), np.nan)
     unique = np.r_[True, np.diff(k) > 0]  # one row per epoch (an epoch without a row of its own repeats one)
-    err = errors_vs_reference({n: v[unique] for n, v in rows.items()}, {n: v[unique] for n, v in ref.items()})
+    err = errors_vs_reference({n: v[unique] for n, v in rows.items()}, {n: v[unique] for n, v in ref.items()},
+                              lever_arm_b)
     pos = np.full((len(k), 3), np.nan)
     nees = np.full(len(k), np.nan)
     idx = np.flatnonzero(unique)
     pos[idx] = err.pos_enu
-    nees[idx] = nees_from_sigma(err.pos_enu, err.sigma_pos_enu, err.corr_pos_enu)
+    if lever_arm_b is None:
+        nees[idx] = nees_from_sigma(err.pos_enu, err.sigma_pos_enu, err.corr_pos_enu)
     status = np.asarray(rows["carrier_status"]) if "carrier_status" in rows else np.zeros(len(k), int)
     status = np.where(unique, status, CARRIER_NONE)
     return EpochScores(np.asarray(epoch_t, dtype=float), status.astype(int), np.hypot(pos[:, 0], pos[:, 1]), pos,
@@ -226,5 +239,5 @@ def antenna_truth_e(truth_h5: Path, t_tag: np.ndarray, lever_arm_b: Sequence[flo
         t, r, q = tr["t"][()], tr["r_e"][()], tr["q_b_e"][()]
     t_rx = reception_times(truth_h5, t_tag)
     k = np.clip(np.searchsorted(t, t_rx), 0, len(t) - 1)
-    C_b_e = np.array([quat_to_dcm(qq) for qq in q[k]])
-    return np.array([np.interp(t_rx, t, r[:, i]) for i in range(3)]).T + C_b_e @ np.asarray(lever_arm_b, dtype=float)
+    return np.array([np.interp(t_rx, t, r[:, i]) for i in range(3)]).T + quat_to_dcm(q[k]) @ np.asarray(
+        lever_arm_b, dtype=float)

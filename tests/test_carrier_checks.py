@@ -65,10 +65,13 @@ def test_geonet_carrier_status_in_the_solution_is_the_report_s(geonet_ekf):
     assert c["epochs"] == 119 and np.all(s.status[1:] != CARRIER_NONE)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24 target not met (2026-12-24): 110 of 120 epochs fixed (the first "
-                   "epoch initialises the filter, epochs 2-10 float: first fix after 5 min; the RTK engine alone "
-                   "fixes 119), largest horizontal distance of a fixed epoch 1.20 cm (RMS 0.66 cm); the UKF the same "
-                   "(110, 1.19 cm) in 68 s on one core, too slow for the suite")
+GEONET_TARGET = ("issue 24 target not met (2026-12-24, main 9925850): 118 of 120 epochs fixed (the first epoch "
+                 "initialises the filter, the second is float; the RTK engine alone fixes 119), largest horizontal "
+                 "distance of a fixed epoch 1.12 cm (RMS 0.53 cm); the UKF the same (118, 1.10 cm) in 52 s on one "
+                 "core with the smoother (without it: the 0x0 Phi ValueError below), too slow for the suite")
+
+
+@pytest.mark.xfail(strict=True, reason=GEONET_TARGET)
 def test_geonet_rtk_in_the_filter_fixes_and_sits_on_the_static_solution(geonet_ekf):
     """Issue 24: at least 119 of the 120 epochs fixed, every fixed epoch within 1 cm horizontally of the
     static solution."""
@@ -117,8 +120,11 @@ def _largest_cut_distance(runs: dict, carrier: str) -> float:
     return float(np.max(np.hypot(d_enu[:, 0], d_enu[:, 1])))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24 target not met (2026-12-24): largest departure 1.17 m with tdcp "
-                   "against 1.25 m with none (target <= 0.62 m); gnss.tdcp_sigma_m 0.003 / 0.03: 1.41 / 1.20 m")
+WALK_TARGET = ("issue 24 target not met (2026-12-24, main 9925850): largest departure 1.17 m with tdcp against "
+               "1.25 m with none (target <= 0.62 m); gnss.tdcp_sigma_m 0.003 / 0.03: 1.41 / 1.20 m")
+
+
+@pytest.mark.xfail(strict=True, reason=WALK_TARGET)
 def test_walk_tdcp_halves_the_departure_with_three_satellites(walk_runs):
     """Issue 24: with the satellites cut to 3 for 20 s from 60 s, the largest horizontal distance inside
     the window between the cut and the uncut run is, with ``gnss.carrier: tdcp``, at most half of
@@ -149,7 +155,7 @@ def drive(tmp_path_factory) -> Path:
 UKF_WITHOUT_SMOOTHER = pytest.mark.xfail(
     strict=True, raises=ValueError, reason="estimation/loop.py advance(): the UKF with appended (carrier) states "
     "and no smoother nodes fills the EKF's Φ, a 0×0 array for the UKF, at the last step (with the guard "
-    "`and sigma is None` it runs: 97 of 100 fixed, largest 3D 1.2 cm, horizontal RMS 4.4 mm)")
+    "`and sigma is None` it runs: 98 of 100 fixed, largest 3D 1.1 cm, horizontal RMS 5.5 mm)")
 
 
 @pytest.mark.parametrize("kind", ["ekf", pytest.param("ukf", marks=UKF_WITHOUT_SMOOTHER)])
