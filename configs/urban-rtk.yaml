@@ -5,7 +5,7 @@
 #   insgnss process configs/urban-rtk.yaml
 #   insgnss process configs/urban-rtk.yaml --set filter.kind=ukf --set output.dir=out/urban-rtk-ukf
 #   insgnss rtk build/urban-rtk/trial.h5 -o build/urban-rtk/rtk.h5                  # GNSS only, same trial
-#   python benchmarks/score_urban_rtk.py out/urban-rtk build/urban-rtk              # the issue's figures
+#   python benchmarks/score_urban_rtk.py out/urban-rtk out/urban-rtk-ukf --rtk build/urban-rtk/rtk.h5   # the figures
 # Another trial: --set trial=PATH (its base in /base/...). Paths resolve against this file's folder.
 trial: ../build/urban-rtk/trial.h5
 reference: trial
