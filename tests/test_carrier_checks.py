@@ -68,7 +68,7 @@ def test_geonet_carrier_status_in_the_solution_is_the_report_s(geonet_ekf):
 GEONET_TARGET = ("issue 24 target not met (2026-12-24, main 9925850): 118 of 120 epochs fixed (the first epoch "
                  "initialises the filter, the second is float; the RTK engine alone fixes 119), largest horizontal "
                  "distance of a fixed epoch 1.12 cm (RMS 0.53 cm); the UKF the same (118, 1.10 cm) in 52 s on one "
-                 "core with the smoother (without it: the 0x0 Phi ValueError below), too slow for the suite")
+                 "core with the smoother, too slow for the suite")
 
 
 @pytest.mark.xfail(strict=True, reason=GEONET_TARGET)
@@ -152,13 +152,7 @@ def drive(tmp_path_factory) -> Path:
     return short_drive_trial(tmp_path_factory.mktemp("drive-carrier"))
 
 
-UKF_WITHOUT_SMOOTHER = pytest.mark.xfail(
-    strict=True, raises=ValueError, reason="estimation/loop.py advance(): the UKF with appended (carrier) states "
-    "and no smoother nodes fills the EKF's Φ, a 0×0 array for the UKF, at the last step (with the guard "
-    "`and sigma is None` it runs: 98 of 100 fixed, largest 3D 1.1 cm, horizontal RMS 5.5 mm)")
-
-
-@pytest.mark.parametrize("kind", ["ekf", pytest.param("ukf", marks=UKF_WITHOUT_SMOOTHER)])
+@pytest.mark.parametrize("kind", ["ekf", "ukf"])
 def test_simulated_drive_rtk_fixed_epochs_are_right(drive, kind):
     """2 min 10 s, GPS + Galileo L1/L2C/E1/E5a, base 1.9 km: with ``gnss.carrier: rtk`` every fixed
     epoch is within 5 cm (3D) of the truth, the horizontal RMS over the fixed epochs is ≤ 2 cm, and
