@@ -4,7 +4,7 @@ decimated series of its plots in plotdata.json), plots/*.png."""
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,7 +20,7 @@ from insgnss_cli.evaluate.metrics import errors_vs_reference, outage_drift, visi
 from insgnss_cli.evaluate.plotdata import PLOTDATA_FILE, error_plots, plot_data, write_plot_data
 from insgnss_cli.evaluate.report import build_report, complete_report, to_json_safe, write_report
 from insgnss_cli.schema import SYSTEM_NAMES, make_group
-from insgnss_cli.store import Trial, write_groups
+from insgnss_cli.store import Trial, append_columns, check_group, write_groups
 from insgnss_cli.timing import process_uptime_s
 
 
@@ -40,7 +40,7 @@ class SolutionFile:
 
     def __init__(self, path: Path, config_text: str, attrs: dict, smoothed: bool) -> None:
         self.path = Path(path)
-        self.f = h5py.File(self.path, "w")
+        self.f = h5py.File(self.path, "w", rdcc_nbytes=0)
         self.f.attrs["kind"] = "solution"
         self.f.attrs["created_by"] = f"insgnss {__version__}"
         self.f.attrs["config"] = config_text
@@ -51,10 +51,23 @@ class SolutionFile:
     def write(self, group: str, columns: dict) -> None:
         write_groups(self.f, {group: make_group(group, {}, **columns)})
 
+    def append(self, group: str, columns: dict) -> int:
+        """Rows added to a group written as the run goes (store.append_columns): its row count."""
+        return append_columns(self.f, group, columns)
+
+    def check(self, group: str) -> int:
+        """The row count of a group written by :meth:`append`, checked complete (store.check_group)."""
+        return check_group(self.f, group)
+
     def read(self, group: str) -> dict[str, np.ndarray]:
         """A group written before, read back (the run does not hold it meanwhile)."""
         self.f.flush()
-        return {k: v[()] for k, v in self.f[group].items() if isinstance(v, h5py.Dataset)}
+        return _datasets(self.f[group])
+
+    def columns(self, group: str) -> FileColumns:
+        """A group written before, its columns read as they are asked for (:class:`FileColumns`)."""
+        self.f.flush()
+        return FileColumns(self.f[group])
 
     def write_innovations(self, innovations: dict) -> None:
         if len(innovations.get("t", [])):
@@ -64,6 +77,42 @@ class SolutionFile:
 
     def close(self) -> None:
         self.f.close()
+
+
+def _datasets(group: h5py.Group) -> dict[str, np.ndarray]:
+    return {k: v[()] for k, v in group.items() if isinstance(v, h5py.Dataset)}
+
+
+def read_group(path: Path, group: str) -> dict[str, np.ndarray]:
+    """The columns of ``group`` of a closed solution file."""
+    with h5py.File(path, "r") as f:
+        return _datasets(f[group])
+
+
+class FileColumns(Mapping):
+    """The columns of a group of an open solution file, each read when first asked for and kept: the
+    evaluation and the plots read what they take, not the whole solution (memory)."""
+
+    def __init__(self, group: h5py.Group) -> None:
+        self._group = group
+        self._names = [k for k, v in group.items() if isinstance(v, h5py.Dataset)]
+        self._read: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._read:
+            if name not in self._names:
+                raise KeyError(name)
+            self._read[name] = self._group[name][()]
+        return self._read[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._names
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
 
 
 SMOOTHED_FIELDS = ("rms", "max", "p95", "outages", "outage_horizontal_drift_rms_m", "nees", "evaluation")
@@ -142,12 +191,30 @@ class RunOutputs:
 
     def write_forward(self, solution: dict) -> None:
         """Write the forward solution (group ``forward`` when smoothed: then it is not kept)."""
-        n = len(solution["t"])
+        self._check_rows(len(solution["t"]))
+        self.file.write(self._forward_group(), solution)
+        self.forward["solution"] = None if self.smoothing else solution
+
+    def append_forward(self, rows: dict) -> None:
+        """Rows of the forward solution as the filter makes them (written, not kept: memory); the
+        columns that take the whole run follow in :meth:`end_forward`."""
+        self.file.append(self._forward_group(), rows)
+
+    def end_forward(self, columns: dict) -> None:
+        """The forward solution written by :meth:`append_forward` completed with ``columns`` (read
+        back at :meth:`add_forward`)."""
+        group = self._forward_group()
+        self.file.append(group, columns)
+        self._check_rows(self.file.check(group))
+        self.forward["solution"] = None
+
+    def _forward_group(self) -> str:
+        return "forward" if self.smoothing else "solution"
+
+    def _check_rows(self, n: int) -> None:
         if n < 2:  # output.rate_hz below one row per run: nothing to evaluate, plot or interpolate
             raise InputError(f"{n} solution row(s) at {self.cfg.output.rate_hz:g} Hz; the run needs at least 2 "
                              f"(raise output.rate_hz)", "output.rate_hz")
-        self.file.write("forward" if self.smoothing else "solution", solution)
-        self.forward["solution"] = None if self.smoothing else solution
 
     def add_smoothed(self, solution: dict) -> None:
         """Evaluate and write the smoothed solution (read back at :meth:`finish`)."""
@@ -164,7 +231,9 @@ class RunOutputs:
         """Evaluate the forward solution and write the innovations; keep its report part (and the
         solution and its errors only where plots or the returned Results need them)."""
         cfg = self.cfg
-        solution = self.forward["solution"] if not self.smoothing else self.file.read("forward")
+        solution = self.forward["solution"]
+        if solution is None:  # smoothed, or written as the filter went: read as asked for (memory)
+            solution = self.file.columns(self._forward_group())
         errors, drifts = _evaluate(solution, self.reference, cfg, self.t0, self.windows_abs, self.warnings)
         if self.smoothed is None:
             self.plotdata = {**self._plot_data(solution, errors), "solution": "forward"}
@@ -201,8 +270,8 @@ class RunOutputs:
         """Report (json/md/html), plots and run hash: (report, the run's solution, files written).
         ``estimated_of(solution)``: report.estimated of the run's solution."""
         cfg, fwd, sm = self.cfg, self.forward, self.smoothed
-        final = self.file.read("solution") if sm is not None else fwd["solution"]
-        self.file.close()
+        # the run's solution read as asked for until the file is closed, then whole for the Results
+        final = self.file.columns("solution") if sm is not None else fwd["solution"]
         command_s = process_uptime_s()
         timing = {**timing, "realtime_factor": timing["data_s"] / timing["wall_s"] if timing["wall_s"] > 0 else None,
                   "threads": loop.threads, "command_s": command_s,
@@ -227,13 +296,18 @@ class RunOutputs:
                               out / "plots", t0=self.t0)
             if sm is not None:
                 files.append(plot_smoother_qc(fwd["solution"], final, self.windows_abs, out / "plots", t0=self.t0))
+        self.file.close()  # report.html reads and hashes it
+        if isinstance(final, FileColumns):  # read whole at the end, once the columns read so far are gone (memory)
+            if fwd["solution"] is final:
+                fwd["solution"] = None
+            final = None
         from insgnss_cli.evaluate.html import write_html_report
 
         if self.plotdata is not None:
             files.append(write_plot_data(self.plotdata, out / PLOTDATA_FILE))
         files.append(write_html_report(out, "process"))
         files.append(write_run_hash(cfg, out))
-        return report, final, files
+        return report, read_group(self.file.path, "solution") if final is None else final, files
 
 
 def write_run_hash(cfg: Config, out: Path) -> Path:

@@ -125,18 +125,60 @@ def write_groups(f: h5py.File, groups: dict[str, Group]) -> None:
         grp = f.require_group(name)
         for k, v in sorted(g.attrs.items()):
             grp.attrs[k] = _attr_value(v)
-        spec = GROUPS.get(name, {})
         for col, arr in g.columns.items():
-            # Sensor samples (float mantissas) barely compress; only integer/flag columns are gzipped.
-            compress = arr.size > 4096 and arr.dtype.kind in "iub"
-            ds = grp.create_dataset(col, data=arr, compression="gzip" if compress else None, shuffle=compress)
-            c = spec.get(col)
-            if c is not None:
-                ds.attrs["units"] = c.units
-                if c.frame:
-                    ds.attrs["frame"] = c.frame
-            elif col in g.attrs.get("_units", {}):
-                ds.attrs["units"] = g.attrs["_units"][col]
+            ds = grp.create_dataset(col, data=arr, **_storage(arr))
+            _column_attrs(ds, name, col, g.attrs.get("_units", {}))
+
+
+def _storage(arr: np.ndarray) -> dict:
+    # Sensor samples (float mantissas) barely compress; only integer/flag columns are gzipped.
+    compress = arr.size > 4096 and arr.dtype.kind in "iub"
+    return {"compression": "gzip" if compress else None, "shuffle": compress}
+
+
+def _column_attrs(ds: h5py.Dataset, group: str, col: str, units: dict) -> None:
+    """A dataset's ``units`` (and ``frame``) from the schema, else from the group's ``_units``."""
+    c = GROUPS.get(group, {}).get(col)
+    if c is not None:
+        ds.attrs["units"] = c.units
+        if c.frame:
+            ds.attrs["frame"] = c.frame
+    elif col in units:
+        ds.attrs["units"] = units[col]
+
+
+def append_columns(f: h5py.File, group: str, columns: dict[str, np.ndarray]) -> int:
+    """Rows added to ``group`` of an open file, written as a run goes (datasets that grow, chunked
+    by the first rows' count), cast to the schema's dtypes: the group's row count after them.
+    :func:`check_group` when the last rows are in."""
+    spec = GROUPS[group]
+    grp = f.require_group(group)
+    n = 0
+    for name, arr in columns.items():
+        col = spec[name]  # KeyError: an undeclared column
+        a = np.asarray(arr).astype(col.dtype, copy=False)
+        if name not in grp:
+            ds = grp.create_dataset(name, shape=(0, *a.shape[1:]), maxshape=(None, *a.shape[1:]), dtype=a.dtype,
+                                    chunks=(max(1, len(a)), *a.shape[1:]), **_storage(a))
+            _column_attrs(ds, group, name, {})
+        ds = grp[name]
+        ds.resize(len(ds) + len(a), axis=0)
+        ds[len(ds) - len(a):] = a
+        n = len(ds)
+    return n
+
+
+def check_group(f: h5py.File, group: str) -> int:
+    """A group written by :func:`append_columns`: every required column there, all of one length
+    (the row count, returned)."""
+    grp = f[group]
+    missing = [n for n, c in GROUPS[group].items() if c.required and n not in grp]
+    if missing:
+        raise KeyError(f"{group}: missing columns {missing}")
+    lengths = {name: len(ds) for name, ds in grp.items()}
+    if len(set(lengths.values())) > 1:
+        raise ValueError(f"{group}: columns of different lengths {lengths}")
+    return next(iter(lengths.values()))
 
 
 def replace_group(trial_path: Path, dest: Path, group: Group) -> Path:

@@ -193,7 +193,10 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
     """Advance the INS and P from the cursor to ``t_stop`` (or the last sample), writing an output
     row at every ``out_every``-th IMU sample (state, diag(P), the pos/vel/att 3×3 blocks of P);
     Φ accumulates into ``phi_acc`` and the step's process noise into ``q_acc`` (see
-    :func:`_propagate_cov`; 0×0 arrays when not wanted)."""
+    :func:`_propagate_cov`; 0×0 arrays when not wanted). When the row that fills ``out_t`` is
+    written it returns at once, before ``t_stop`` (``cur[C_OUT]`` = the row count): the caller takes
+    the rows, sets ``cur[C_OUT]`` to 0 and calls again with the same ``t_stop`` — the same result as
+    one call (the pending covariance step waits in ``cur[C_COV_DT]`` and ``acc``)."""
     n = P.shape[0]
     scratch = _cov_scratch(n)
     work = np.empty(6)
@@ -234,6 +237,9 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
                 for i in range(out_sens.shape[1]):
                     out_sens[row, i] = sens[i]
                 cur[C_OUT] = row + 1
+                if row + 1 == out_t.shape[0]:  # rows full: back to the caller, which empties them and
+                    cur[C_K] = k + 1  # calls again with the same t_stop (the loop goes on from k + 1)
+                    return
         k += 1
     cur[C_K] = k
     if cur[C_COV_DT] > 0.0:  # bring P to the stop time: a measurement update (or the end) follows

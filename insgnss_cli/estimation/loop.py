@@ -27,6 +27,12 @@ from insgnss_cli.nav.earth import C_e_l, ecef_to_geodetic
 # mean of the compensated specific force over the last F_MEAN_S seconds goes to the models (f̂_ib^b)
 F_MEAN_S = 0.05
 PROGRESS_EVERY_S = 0.1  # the progress callback runs at most 10 times a second
+# output rows held at a time when run_filter hands them on (``rows``): 5 MB instead of 48 for a
+# 1 h 200 Hz run at 50 Hz; the solution converts them in slices of the same length (pipeline/solution.py)
+ROW_BLOCK = 5000
+
+# what takes the output rows as they are made: (t, nav, diag(P), P blocks, sensor errors) of a block
+RowSink = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
 
 
 @dataclass
@@ -41,10 +47,11 @@ class LoopSettings:
 @dataclass
 class LoopOutput:
     t: np.ndarray
-    nav: np.ndarray  # (M, 10)
-    pdiag: np.ndarray  # (M, n) with estimated parameters (states.py), else (M, 0)
-    pblk: np.ndarray  # (M, 3, 3, 3): the pos, vel and att blocks of P
-    sens: np.ndarray  # (M, 18) float32
+    # the rows below are None when run_filter handed them on as it went (its ``rows``)
+    nav: np.ndarray | None  # (M, 10)
+    pdiag: np.ndarray | None  # (M, n) with estimated parameters (states.py), else (M, 0)
+    pblk: np.ndarray | None  # (M, 3, 3, 3): the pos, vel and att blocks of P
+    sens: np.ndarray | None  # (M, 18) float32
     n_sats: np.ndarray  # (M,) satellites used at each row, 0 in outages (satellites_per_row)
     innovations: dict[str, np.ndarray] = field(default_factory=dict)
     gating: dict[str, int] = field(default_factory=dict)
@@ -63,12 +70,15 @@ class LoopOutput:
 def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initial, epochs: Sequence[Epoch],
                layout: StateLayout, proc: np.ndarray, s: LoopSettings, t0: float,
                clock0: np.ndarray | None = None, ukf: tuple[float, float, float] | None = None,
-               smooth: bool = False, progress: Callable[[float, float, int], None] | None = None) -> LoopOutput:
+               smooth: bool = False, progress: Callable[[float, float, int], None] | None = None,
+               rows: RowSink | None = None) -> LoopOutput:
     """Closed-loop error-state filter from ``init`` over all IMU samples and measurement epochs:
     the EKF, or with ``ukf = (α, β, κ)`` the scaled UKF (``estimation.ukf``). With ``smooth`` every
     epoch becomes a smoother node (``LoopOutput.nodes``; estimation.smoother). ``progress(t_done_s,
     t_total_s, updates)`` is called at most every :data:`PROGRESS_EVERY_S` of wall time and once at
-    the end (data seconds since the start epoch, of the whole span; updates applied so far)."""
+    the end (data seconds since the start epoch, of the whole span; updates applied so far).
+    ``rows``: takes the output rows in blocks of :data:`ROW_BLOCK` as the loop goes (memory; the
+    LoopOutput then holds their times only), else they are all kept in the LoopOutput."""
     nav, sens, P = init.nav.copy(), init.sens.copy(), init.P.copy()
     prev = np.zeros(6)
     k0 = init.k_start
@@ -76,13 +86,16 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     cur[kernels.C_K], cur[kernels.C_T] = k0 + 1, t[k0]
     acc = np.zeros(6)
     n_out = (len(t) - k0) // s.out_every + 2
-    out_t, out_nav = np.zeros(n_out), np.zeros((n_out, 10))
+    t_rows = np.zeros(n_out)  # every row's time (satellites_per_row); the other columns in blocks when handed on
+    n_block = n_out if rows is None else min(n_out, ROW_BLOCK)
+    out_t, out_nav = (t_rows if rows is None else np.zeros(n_block)), np.zeros((n_block, 10))
     # output rows keep the 18 sensor values, and the parameters too when some are estimated (states.py)
     # diag(P) per row only where solution columns take it (σ of estimated parameters; else width 0)
-    out_pdiag = np.zeros((n_out, layout.n if layout.estimates() else 0), np.float32)
+    out_pdiag = np.zeros((n_block, layout.n if layout.estimates() else 0), np.float32)
     # float32 rows: variances, sensor errors and parameters need no double precision (memory)
-    out_sens = np.zeros((n_out, len(sens) if layout.estimates() else 18), np.float32)
-    out_pblk = np.zeros((n_out, 3, 3, 3), np.float32)
+    out_sens = np.zeros((n_block, len(sens) if layout.estimates() else 18), np.float32)
+    out_pblk = np.zeros((n_block, 3, 3, 3), np.float32)
+    handed = 0  # rows handed on to ``rows``
     off = layout.offsets()
     consider = layout.consider_mask()  # Schmidt–Kalman consider states (never estimated)
     rec: dict[str, list] = {k: [] for k in ("t", "kind", "prn", "value", "sigma", "normalized", "accepted")}
@@ -101,9 +114,21 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
         nodes.add(t[k0], P, None, None)
         nodes.close(P, None, nav, sens, clock[:2])
 
+    def hand_on_rows() -> None:
+        nonlocal handed
+        m = int(cur[kernels.C_OUT])
+        t_rows[handed : handed + m] = out_t[:m]
+        rows(out_t[:m], out_nav[:m], out_pdiag[:m], out_pblk[:m], out_sens[:m])
+        handed += m
+        cur[kernels.C_OUT] = 0
+
     def propagate(t_stop: float, phi_: np.ndarray = no_phi, q_: np.ndarray = no_phi) -> None:
-        kernels.propagate(t, dtheta, dvel, t_stop, nav, prev, sens, P, off, proc, s.cov_dt_s, cur, acc,
-                          s.out_every, out_t, out_nav, out_pdiag, out_pblk, out_sens, phi_, q_)
+        while True:  # the kernel returns early when the rows are full (handed on, then it goes on)
+            kernels.propagate(t, dtheta, dvel, t_stop, nav, prev, sens, P, off, proc, s.cov_dt_s, cur, acc,
+                              s.out_every, out_t, out_nav, out_pdiag, out_pblk, out_sens, phi_, q_)
+            if rows is None or cur[kernels.C_OUT] < n_block:
+                return
+            hand_on_rows()
 
     def advance(t_stop: float) -> None:
         """EKF: mechanize and propagate P. UKF: also mechanize every sigma point (eqs 3.31–3.34)."""
@@ -223,13 +248,16 @@ def run_filter(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initia
     advance(np.inf)
     if progress is not None:
         progress(t_total, t_total, updates)
-    m = int(cur[kernels.C_OUT])
-    n_sats = satellites_per_row(out_t[:m], np.asarray(sat_t, dtype=float), np.asarray(sat_n, dtype=int))
+    if rows is not None:
+        hand_on_rows()
+    m = handed + int(cur[kernels.C_OUT])
+    n_sats = satellites_per_row(t_rows[:m], np.asarray(sat_t, dtype=float), np.asarray(sat_n, dtype=int))
     innov = {k: np.asarray(v) for k, v in rec.items()}
     counts = {"tested": tested, "rejected": rejected, "forced_after_streak": forced, "rows_rejected": rows_rejected,
               "ukf_cholesky_repairs": sigma.repairs if sigma else 0,
               "ukf_narrowed_draws": sigma.narrowed if sigma else 0}
-    return LoopOutput(out_t[:m], out_nav[:m], out_pdiag[:m], out_pblk[:m], out_sens[:m], n_sats, innov, counts,
+    kept = (None,) * 4 if rows is not None else (out_nav[:m], out_pdiag[:m], out_pblk[:m], out_sens[:m])
+    return LoopOutput(t_rows[:m], *kept, n_sats, innov, counts,
                       updates, np.asarray(clock_rec).reshape(-1, 1 + len(clock)), threads_used, nodes,
                       np.diag(P).copy())
 

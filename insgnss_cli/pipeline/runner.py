@@ -21,7 +21,8 @@ from insgnss_cli.pipeline.epochs import run_epochs
 from insgnss_cli.pipeline.gnss import gnss_measurements, tc_isb_systems
 from insgnss_cli.pipeline.inputs import imu_in_body, load_trial
 from insgnss_cli.pipeline.reference import reference_for
-from insgnss_cli.pipeline.results import RunContext, isb_report, publish
+from insgnss_cli.pipeline.results import RunContext, isb_report, publish, run_outputs
+from insgnss_cli.pipeline.solution import row_columns
 from insgnss_cli.rundir import no_leftovers
 from insgnss_cli.store import Trial
 
@@ -64,21 +65,26 @@ def _run(cfg: Config, config_text: str, progress: Callable[[float, float, int], 
     settings = LoopSettings(cfg.filter.covariance_dt_s, cfg.filter.gate_probability, cfg.filter.gate_max_rejections,
                             cfg.filter.max_position_sigma_m, max(1, round(imu_info["rate_hz"] / rate)))
     u = cfg.filter.ukf
-    t_loop = time.perf_counter()
-    loop = run_filter(t, dth, dv, init, epochs, layout, errors.noise.params(), settings, t0, clock0,
-                      (u.alpha, u.beta, u.kappa) if cfg.filter.kind == "ukf" else None, smooth=cfg.smoother.enabled,
-                      progress=progress)
-    loop_s = time.perf_counter() - t_loop
-    fixes = [m for m in meas if m.r_e is not None] if cfg.filter.coupling == "lc" else []
-    fixes = (np.array([m.t for m in fixes]), np.array([m.r_e for m in fixes]).reshape(-1, 3))
-    del t, dth, dv, epochs, meas  # the IMU samples and the measurement models are done with (memory)
-    if tc_model is not None:
-        gnss_info["clock_steps_absorbed"] = tc_model.steps
-    if layout.isb_systems and len(loop.clock):
-        gnss_info["isb_estimated_m"] = isb_report(layout, loop)
-    context = RunContext(trial, layout, init, t0, rate, {"lever": lever, "dt_imu": cfg.imu.time_offset_s}, gnss_info,
-                         imu_info, reference, ref_warnings, fixes)
-    return publish(cfg, config_text, context, loop, wall0, loop_s, config_path)
+    configured = {"lever": lever, "dt_imu": cfg.imu.time_offset_s}
+    with run_outputs(cfg, config_text, t0, gnss_info["outage_windows_s"], layout, config_path) as out:
+        # forward only: the rows go to solution.h5 as the filter makes them (memory); the smoother needs them all
+        rows = None if cfg.smoother.enabled else (
+            lambda *block: out.append_forward(row_columns(*block, layout, configured)))
+        t_loop = time.perf_counter()
+        loop = run_filter(t, dth, dv, init, epochs, layout, errors.noise.params(), settings, t0, clock0,
+                          (u.alpha, u.beta, u.kappa) if cfg.filter.kind == "ukf" else None,
+                          smooth=cfg.smoother.enabled, progress=progress, rows=rows)
+        loop_s = time.perf_counter() - t_loop
+        fixes = [m for m in meas if m.r_e is not None] if cfg.filter.coupling == "lc" else []
+        fixes = (np.array([m.t for m in fixes]), np.array([m.r_e for m in fixes]).reshape(-1, 3))
+        del t, dth, dv, epochs, meas  # the IMU samples and the measurement models are done with (memory)
+        if tc_model is not None:
+            gnss_info["clock_steps_absorbed"] = tc_model.steps
+        if layout.isb_systems and len(loop.clock):
+            gnss_info["isb_estimated_m"] = isb_report(layout, loop)
+        context = RunContext(trial, layout, init, t0, rate, configured, gnss_info, imu_info, reference, ref_warnings,
+                             fixes)
+        return publish(cfg, out, context, loop, wall0, loop_s)
 
 
 def filter_layout(trial: Trial, cfg: Config, errors: ImuErrorsSI) -> StateLayout:

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from insgnss_cli.config import Config
-from insgnss_cli.estimation.loop import LoopOutput
+from insgnss_cli.estimation.loop import ROW_BLOCK, LoopOutput
 from insgnss_cli.estimation.smoother import smooth, smooth_rows
 from insgnss_cli.estimation.states import PAR_SLICE
 from insgnss_cli.nav.covariance import enu_sigmas_into
@@ -41,24 +41,27 @@ def solution_columns(loop: LoopOutput, layout, windows: list, t0: float,
     """Filter output rows → the /solution columns (geodetic, ENU, Euler, σ's, sensor errors, and
     the estimated parameters with their σ's: ``configured`` holds the configured lever arm and
     time offset the estimated corrections add to)."""
-    m = len(loop.t)
-    cols = {"t": loop.t, **{name: np.empty(m) for name in ("lat", "lon", "h", "roll", "pitch", "heading")}}
+    return {**row_columns(loop.t, loop.nav, loop.pdiag, loop.pblk, loop.sens, layout, configured),
+            **run_columns(loop, layout, windows, t0)}
+
+
+def row_columns(t: np.ndarray, nav: np.ndarray, pdiag: np.ndarray, pblk: np.ndarray, sens: np.ndarray, layout,
+                configured: dict | None = None) -> dict[str, np.ndarray]:
+    """The /solution columns each output row makes on its own (all but :func:`run_columns`): of all
+    the rows, or of a block of them as the filter hands them on (estimation/loop.py ``rows``)."""
+    m = len(t)
+    cols = {"t": t, **{name: np.empty(m) for name in ("lat", "lon", "h", "roll", "pitch", "heading")}}
     cols["v_enu"] = np.empty((m, 3))
     sig, corr = np.empty((3, m, 3), np.float32), np.empty((3, m, 3), np.float32)  # position, velocity, attitude
-    for sl in (slice(i, i + 20000) for i in range(0, m, 20000)):  # bounded temporaries
-        no = nav_outputs(loop.nav[sl, 0:3], loop.nav[sl, 3:6], loop.nav[sl, 6:10])
+    # bounded temporaries, in the loop's blocks: a row gives the same bits in both (numpy's vector loops)
+    for sl in (slice(i, i + ROW_BLOCK) for i in range(0, m, ROW_BLOCK)):
+        no = nav_outputs(nav[sl, 0:3], nav[sl, 3:6], nav[sl, 6:10])
         for name in ("lat", "lon", "h", "v_enu", "roll", "pitch", "heading"):
             cols[name][sl] = getattr(no, name)
-        enu_sigmas_into(loop.pblk[sl].astype(float), no.lat, no.lon, no.heading, no.pitch, sig[:, sl], corr[:, sl])
+        enu_sigmas_into(pblk[sl].astype(float), no.lat, no.lon, no.heading, no.pitch, sig[:, sl], corr[:, sl])
     for b, block in enumerate(("pos_enu", "v_enu", "rph")):
         cols[f"sigma_{block}"], cols[f"corr_{block}"] = sig[b], corr[b]
-    sens = loop.sens
-    cols.update({
-        "gyro_bias": sens[:, 3:6] + sens[:, 9:12], "accel_bias": sens[:, 0:3] + sens[:, 6:9],
-        "n_sats": loop.n_sats.astype(np.int16),
-        "gnss_available": ~np.any([(loop.t >= t0 + a) & (loop.t < t0 + b) for a, b in windows], axis=0)
-        if windows else np.ones(len(loop.t), dtype=bool),
-    })  # fmt: skip
+    cols["gyro_bias"], cols["accel_bias"] = sens[:, 3:6] + sens[:, 9:12], sens[:, 0:3] + sens[:, 6:9]
     if layout.estimated("sa"):
         cols["accel_scale"], cols["gyro_scale"] = sens[:, 12:15], sens[:, 15:18]
     configured = configured or {}
@@ -66,8 +69,19 @@ def solution_columns(loop: LoopOutput, layout, windows: list, t0: float,
                               ("dt_imu", "imu_time_offset", configured.get("dt_imu", 0.0)), ("mount", "mounting", 0.0)):
         if block in layout:  # estimated parameters (filter.estimate): configured + estimated correction
             value = np.asarray(base, dtype=float) + sens[:, PAR_SLICE[block]]
-            sigma = np.sqrt(np.maximum(loop.pdiag[:, layout[block]].astype(float), 0.0))
+            sigma = np.sqrt(np.maximum(pdiag[:, layout[block]].astype(float), 0.0))
             cols[name], cols[f"sigma_{name}"] = (value[:, 0], sigma[:, 0]) if block == "dt_imu" else (value, sigma)
+    return cols
+
+
+def run_columns(loop: LoopOutput, layout, windows: list, t0: float) -> dict[str, np.ndarray]:
+    """The /solution columns that take the whole run: satellites used, GNSS availability (outage
+    windows) and the receiver clock (held between updates)."""
+    cols = {
+        "n_sats": loop.n_sats.astype(np.int16),
+        "gnss_available": ~np.any([(loop.t >= t0 + a) & (loop.t < t0 + b) for a, b in windows], axis=0)
+        if windows else np.ones(len(loop.t), dtype=bool),
+    }  # fmt: skip
     if "clk" in layout and len(loop.clock):  # clock after each update, held in between
         k = np.clip(np.searchsorted(loop.clock[:, 0], loop.t, side="right") - 1, 0, len(loop.clock) - 1)
         cols["clock_bias"], cols["clock_drift"] = loop.clock[k, 1], loop.clock[k, 2]
