@@ -15,12 +15,16 @@ The drive is the process benchmark's city loop (bench_process.LAP) simulated onc
   initial position, velocity and attitude are the truth 1 s into the static start (insgnss levels
   on that start itself, with the heading given: the 7-column GNSS text has no velocity).
 
-Whole commands are timed (interpreter start-up and imports included); peak memory is the
-command's maximum resident set (``/usr/bin/time``). Each figure is the best of ``INSGNSS_BENCH_REPEAT`` (3).
+Whole commands are timed (interpreter start-up and imports included); each command's row gives the
+data seconds, wall and CPU (user + system) seconds, the real-time factor (data / wall) and the peak
+memory (maximum resident set), all from ``/usr/bin/time``; the last line the ratio to KF-GINS by
+wall and by CPU time (the issue's "one core": CPU seconds vary less on a shared machine). Each
+figure is the best of ``INSGNSS_BENCH_REPEAT`` (3), the peak the largest.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -171,6 +175,16 @@ def best(cmd: list[str], before=None, **kw) -> tuple[float, float, float]:
     return min(r[0] for r in runs), min(r[1] for r in runs), max(r[2] for r in runs)
 
 
+def _row(label: str, data_s: float, wall_s: float, cpu_s: float, peak_mb: float) -> None:
+    print(f"{label}: data {data_s:.0f} s, best wall {wall_s:.2f} s, best CPU {cpu_s:.2f} s, "
+          f"{data_s / wall_s:.0f}x real time, peak RSS {peak_mb:.0f} MB", flush=True)
+
+
+def _data_s(out: Path) -> float:
+    """Data seconds of a run of ``process`` (its report's timing)."""
+    return float(json.loads((out / "report.json").read_text())["timing"]["data_s"])
+
+
 def kf_gins_config(sim: Path, out: Path, week: int) -> Path:
     """KF-GINS's YAML for the drive: initial state from the truth at the first IMU epoch after 1 s."""
     tr = _truth(sim)
@@ -211,8 +225,6 @@ def main() -> None:
             "--gnss-text", str(sim / "kf_gins_gnss.txt"), "--gnss-format", "kf-gins", "--gps-week", str(week),
             "-o", str(trial)]
     conv_s, conv_cpu, conv_mb = best(conv, env=env)
-    print(f"convert (KF-GINS IMU {imu_mb:.0f} MB + GNSS text, no reference): best wall {conv_s:.2f} s "
-          f"(CPU {conv_cpu:.2f} s), peak RSS {conv_mb:.0f} MB", flush=True)
 
     base = {"reference": "none", "filter": {"kind": "ekf", "coupling": "lc", "states": 27},
             "imu": {"preset": "adis16488"}, "gnss": {"source": "text", "lever_arm_m": LEVER_RFU_M},
@@ -231,28 +243,28 @@ def main() -> None:
                                                    "gps_week": week}}))
     timed([*py, "process", str(on_trial)], env=env)  # numba's cache warm
     proc_s, proc_cpu, proc_mb = best([*py, "process", str(on_trial)], env=env)
-    print(f"process on the converted trial (EKF LC 27, forward only, plots off, one core): best wall {proc_s:.2f} s "
-          f"(CPU {proc_cpu:.2f} s), peak RSS {proc_mb:.0f} MB", flush=True)
+    data_s = _data_s(work / "out")
+    _row(f"convert (KF-GINS IMU {imu_mb:.0f} MB + GNSS text, no reference)", data_s, conv_s, conv_cpu, conv_mb)
+    _row("process on the converted trial (EKF LC 27, forward only, plots off, one core)", data_s, proc_s, proc_cpu,
+         proc_mb)
     txt_s, txt_cpu, txt_mb = best([*py, "process", str(from_text)], env=env,
                                   before=lambda: shutil.rmtree(work / "out_text", ignore_errors=True))
-    print(f"process from text sources (converted in the run, fresh cache): best wall {txt_s:.2f} s (CPU "
-          f"{txt_cpu:.2f} s), peak RSS {txt_mb:.0f} MB; convert + process {conv_s + proc_s:.2f} s (CPU "
-          f"{conv_cpu + proc_cpu:.2f} s)", flush=True)
+    _row("process from text sources (converted in the run, fresh cache)", data_s, txt_s, txt_cpu, txt_mb)
+    _row("convert + process", data_s, conv_s + proc_s, conv_cpu + proc_cpu, max(conv_mb, proc_mb))
 
     exe = os.environ.get("KF_GINS")
     if exe:
         kout = work / "kf_gins_out"
         kout.mkdir(exist_ok=True)
         kf_s, kf_cpu, kf_mb = best([exe, str(kf_gins_config(sim, kout, week))], env=env)
-        print(f"KF-GINS (C++) on the same files: best wall {kf_s:.2f} s (CPU {kf_cpu:.2f} s), peak RSS {kf_mb:.0f} MB",
-              flush=True)
+        _row("KF-GINS (C++) on the same files", data_s, kf_s, kf_cpu, kf_mb)
     else:
         kf_s = kf_cpu = ISSUE_KF_GINS_S
-        print(f"KF-GINS: set KF_GINS=<executable> to run it; using the issue's {kf_s} s")
+        print(f"KF-GINS: set KF_GINS=<executable> to run it; using the issue's {kf_s} s (wall and CPU)")
     both, both_cpu = conv_s + proc_s, conv_cpu + proc_cpu
-    print(f"text in -> solution out vs KF-GINS (target >= 5x): convert + process {both:.2f} s = {kf_s / both:.1f}x "
-          f"(CPU {kf_cpu / both_cpu:.1f}x); process from text {txt_s:.2f} s = {kf_s / txt_s:.1f}x "
-          f"(CPU {kf_cpu / txt_cpu:.1f}x)")
+    print(f"text in -> solution out vs KF-GINS (target >= 5x): process from text {kf_s / txt_s:.1f}x by wall, "
+          f"{kf_cpu / txt_cpu:.1f}x by CPU; convert + process {kf_s / both:.1f}x by wall, {kf_cpu / both_cpu:.1f}x "
+          "by CPU")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from insgnss_cli.evaluate.metrics import errors_vs_reference, outage_drift, visi
 from insgnss_cli.evaluate.plotdata import PLOTDATA_FILE, error_plots, plot_data, write_plot_data
 from insgnss_cli.evaluate.report import build_report, complete_report, to_json_safe, write_report
 from insgnss_cli.schema import SYSTEM_NAMES, make_group
-from insgnss_cli.store import Trial, append_columns, check_group, write_groups
+from insgnss_cli.store import GroupAppender, Trial, write_groups
 from insgnss_cli.timing import process_uptime_s
 
 
@@ -45,19 +45,22 @@ class SolutionFile:
         self.f.attrs["created_by"] = f"insgnss {__version__}"
         self.f.attrs["config"] = config_text
         self.f.attrs["smoothed"] = smoothed
+        self.appending: dict[str, GroupAppender] = {}
         for k, v in attrs.items():
             self.f.attrs[k] = json.dumps(v, default=str) if isinstance(v, (dict, list)) else v
 
     def write(self, group: str, columns: dict) -> None:
         write_groups(self.f, {group: make_group(group, {}, **columns)})
 
-    def append(self, group: str, columns: dict) -> int:
-        """Rows added to a group written as the run goes (store.append_columns): its row count."""
-        return append_columns(self.f, group, columns)
+    def append(self, group: str, columns: dict) -> None:
+        """Rows added to a group written as the run goes (store.GroupAppender)."""
+        if group not in self.appending:
+            self.appending[group] = GroupAppender(self.f, group)
+        self.appending[group].append(columns)
 
-    def check(self, group: str) -> int:
-        """The row count of a group written by :meth:`append`, checked complete (store.check_group)."""
-        return check_group(self.f, group)
+    def end(self, group: str) -> int:
+        """The row count of a group written by :meth:`append`, checked complete."""
+        return self.appending.pop(group).close()
 
     def read(self, group: str) -> dict[str, np.ndarray]:
         """A group written before, read back (the run does not hold it meanwhile)."""
@@ -205,7 +208,7 @@ class RunOutputs:
         back at :meth:`add_forward`)."""
         group = self._forward_group()
         self.file.append(group, columns)
-        self._check_rows(self.file.check(group))
+        self._check_rows(self.file.end(group))
         self.forward["solution"] = None
 
     def _forward_group(self) -> str:

@@ -147,38 +147,51 @@ def _column_attrs(ds: h5py.Dataset, group: str, col: str, units: dict) -> None:
         ds.attrs["units"] = units[col]
 
 
-def append_columns(f: h5py.File, group: str, columns: dict[str, np.ndarray]) -> int:
-    """Rows added to ``group`` of an open file, written as a run goes (datasets that grow, chunked
-    by the first rows' count), cast to the schema's dtypes: the group's row count after them.
-    :func:`check_group` when the last rows are in."""
-    spec = GROUPS[group]
-    grp = f.require_group(group)
-    n = 0
-    for name, arr in columns.items():
-        col = spec[name]  # KeyError: an undeclared column
-        a = np.asarray(arr).astype(col.dtype, copy=False)
-        if name not in grp:
-            ds = grp.create_dataset(name, shape=(0, *a.shape[1:]), maxshape=(None, *a.shape[1:]), dtype=a.dtype,
-                                    chunks=(max(1, len(a)), *a.shape[1:]), **_storage(a))
-            _column_attrs(ds, group, name, {})
-        ds = grp[name]
-        ds.resize(len(ds) + len(a), axis=0)
-        ds[len(ds) - len(a):] = a
-        n = len(ds)
-    return n
+class GroupAppender:
+    """Rows added to one group of an open file as a run goes: datasets that grow (chunked by the
+    first rows' count, their extent doubled when full: few resizes), cast to the schema's dtypes
+    and with its units. :meth:`close` trims them to the rows written and checks the group complete."""
 
+    def __init__(self, f: h5py.File, group: str) -> None:
+        self.group, self.spec = group, GROUPS[group]
+        self.grp = f.require_group(group)
+        # per column: [dataset, rows written, extent, chunk rows, whole chunks written raw]
+        self.columns: dict[str, list] = {}
 
-def check_group(f: h5py.File, group: str) -> int:
-    """A group written by :func:`append_columns`: every required column there, all of one length
-    (the row count, returned)."""
-    grp = f[group]
-    missing = [n for n, c in GROUPS[group].items() if c.required and n not in grp]
-    if missing:
-        raise KeyError(f"{group}: missing columns {missing}")
-    lengths = {name: len(ds) for name, ds in grp.items()}
-    if len(set(lengths.values())) > 1:
-        raise ValueError(f"{group}: columns of different lengths {lengths}")
-    return next(iter(lengths.values()))
+    def append(self, columns: dict[str, np.ndarray]) -> None:
+        for name, arr in columns.items():
+            a = np.asarray(arr).astype(self.spec[name].dtype, copy=False)  # KeyError: an undeclared column
+            col = self.columns.get(name)
+            if col is None:
+                storage = _storage(a)
+                ds = self.grp.create_dataset(name, shape=a.shape, maxshape=(None, *a.shape[1:]), dtype=a.dtype,
+                                             chunks=(max(1, len(a)), *a.shape[1:]), **storage)
+                _column_attrs(ds, self.group, name, {})
+                col = self.columns[name] = [ds, 0, len(a), max(1, len(a)), storage["compression"] is None]
+            ds, start, extent, chunk, raw = col
+            stop = start + len(a)
+            if stop > extent:
+                col[2] = max(stop, 2 * extent)
+                ds.resize(col[2], axis=0)
+            if raw and len(a) == chunk and start % chunk == 0 and a.flags.c_contiguous:
+                ds.id.write_direct_chunk((start,) + (0,) * (a.ndim - 1), a)  # a whole chunk: no selection (speed)
+            elif len(a):
+                ds[start:stop] = a
+            col[1] = stop
+
+    def close(self) -> int:
+        """The group's row count; every required column there, all of one length."""
+        missing = [n for n, c in self.spec.items() if c.required and n not in self.columns]
+        if missing:
+            raise KeyError(f"{self.group}: missing columns {missing}")
+        rows = {name: col[1] for name, col in self.columns.items()}
+        if len(set(rows.values())) > 1:
+            raise ValueError(f"{self.group}: columns of different lengths {rows}")
+        for col in self.columns.values():
+            if col[2] != col[1]:
+                col[0].resize(col[1], axis=0)
+                col[2] = col[1]
+        return next(iter(rows.values()))
 
 
 def replace_group(trial_path: Path, dest: Path, group: Group) -> Path:

@@ -10,7 +10,7 @@ import yaml
 
 from insgnss_cli.estimation import loop
 from insgnss_cli.schema import GROUPS, make_group
-from insgnss_cli.store import append_columns, check_group, write_groups
+from insgnss_cli.store import GroupAppender, write_groups
 from tests.solution_pins import ROOT, sample_trial
 
 END_S = 120.0  # static alignment and the first manoeuvres of the sample drive: 2800 rows at 50 Hz
@@ -86,18 +86,20 @@ def test_appended_columns_equal_the_group_written_whole(tmp_path):
         write_groups(f, {"solution": make_group("solution", {}, **cols)})
     with h5py.File(tmp_path / "blocks.h5", "w") as f:
         rows = [k for k in cols if k not in ("n_sats", "gnss_available")]
+        appender = GroupAppender(f, "solution")
         for a in range(0, n, 3000):
-            append_columns(f, "solution", {k: cols[k][a:a + 3000] for k in rows})
+            appender.append({k: cols[k][a:a + 3000] for k in rows})
         with pytest.raises(KeyError, match="n_sats"):
-            check_group(f, "solution")
-        assert append_columns(f, "solution", {k: cols[k] for k in ("n_sats", "gnss_available")}) == n
-        assert check_group(f, "solution") == n
-        append_columns(f, "solution", {"t": cols["t"][:5]})
+            appender.close()
+        appender.append({k: cols[k] for k in ("n_sats", "gnss_available")})
+        assert appender.close() == n
+        assert {len(ds) for ds in f["solution"].values()} == {n}  # grown by doubling, trimmed to the rows
+        appender.append({"t": cols["t"][:5]})
         with pytest.raises(ValueError, match="different lengths"):
-            check_group(f, "solution")
+            appender.close()
     want, got = _group(tmp_path / "whole.h5", "solution"), _group(tmp_path / "blocks.h5", "solution")
     assert set(got) == set(want)
     for name, (a, units) in want.items():
-        b = got[name][0][:n]
+        b = got[name][0][:n]  # t has 5 rows more
         assert b.dtype == a.dtype == np.dtype(GROUPS["solution"][name].dtype) and got[name][1] == units, name
         np.testing.assert_array_equal(b, a, err_msg=name)

@@ -1,5 +1,6 @@
-"""Stage 6 — the run folder: the forward solution written as soon as it exists, the smoothed one from
-the backward pass, both evaluated against the reference once the filter rows are gone (memory), the
+"""Stage 6 — the run folder, open from before the filter loop: the forward solution written as soon
+as it exists (forward only: block by block as the filter makes its rows), the smoothed one from the
+backward pass, both evaluated against the reference once the filter rows are gone (memory), the
 report, and the folder swapped into ``output.dir`` whole (rundir.py).
 
 Takes: the config, the trial, the loop's output and what the earlier stages reported. Returns: the
