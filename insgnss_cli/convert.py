@@ -100,9 +100,11 @@ def decode_sources(src: Sources, progress=None) -> ConvertResult:
         raise InputError("--base-position/--base-position-llh need --base (the base station's files)")
     if src.base and not (src.novatel or src.adis or src.imu_text or src.gnss_text or src.reference_file):
         raise InputError("--base needs the rover's files too")
-    from insgnss_cli.basestation import given_position
+    given = None
+    if src.base_position is not None or src.base_position_llh is not None:  # checked before any decoding
+        from insgnss_cli.basestation import given_position  # (numba with it: not for a convert without a base)
 
-    given = given_position(src.base_position, src.base_position_llh)  # checked before any decoding
+        given = given_position(src.base_position, src.base_position_llh)
     done = progress or (lambda n: None)
     report: dict = {}
     groups: dict[str, Group] = {}
