@@ -36,11 +36,12 @@ class SolutionFile:
     """solution.h5 written as the run goes: group ``solution`` (the smoothed solution when there is
     one, else the forward one), group ``forward`` (the forward run, only when smoothed), the
     innovations, the config; root attribute ``smoothed`` says which. Each solution is written
-    when it is ready, so that the run holds one at a time (memory)."""
+    when it is ready (a forward-only one block by block as the filter makes it: :meth:`append`),
+    so that the run holds one at a time (memory), and read back a column at a time (:meth:`columns`)."""
 
     def __init__(self, path: Path, config_text: str, attrs: dict, smoothed: bool) -> None:
         self.path = Path(path)
-        self.f = h5py.File(self.path, "w", rdcc_nbytes=0)
+        self.f = h5py.File(self.path, "w")
         self.f.attrs["kind"] = "solution"
         self.f.attrs["created_by"] = f"insgnss {__version__}"
         self.f.attrs["config"] = config_text
@@ -62,11 +63,6 @@ class SolutionFile:
         """The row count of a group written by :meth:`append`, checked complete."""
         return self.appending.pop(group).close()
 
-    def read(self, group: str) -> dict[str, np.ndarray]:
-        """A group written before, read back (the run does not hold it meanwhile)."""
-        self.f.flush()
-        return _datasets(self.f[group])
-
     def columns(self, group: str) -> FileColumns:
         """A group written before, its columns read as they are asked for (:class:`FileColumns`)."""
         self.f.flush()
@@ -82,14 +78,10 @@ class SolutionFile:
         self.f.close()
 
 
-def _datasets(group: h5py.Group) -> dict[str, np.ndarray]:
-    return {k: v[()] for k, v in group.items() if isinstance(v, h5py.Dataset)}
-
-
 def read_group(path: Path, group: str) -> dict[str, np.ndarray]:
     """The columns of ``group`` of a closed solution file."""
     with h5py.File(path, "r") as f:
-        return _datasets(f[group])
+        return {k: v[()] for k, v in f[group].items() if isinstance(v, h5py.Dataset)}
 
 
 class FileColumns(Mapping):

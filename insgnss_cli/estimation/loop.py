@@ -27,7 +27,7 @@ from insgnss_cli.nav.earth import C_e_l, ecef_to_geodetic
 # mean of the compensated specific force over the last F_MEAN_S seconds goes to the models (f̂_ib^b)
 F_MEAN_S = 0.05
 PROGRESS_EVERY_S = 0.1  # the progress callback runs at most 10 times a second
-# output rows held at a time when run_filter hands them on (``rows``): 5 MB instead of 48 for a
+# output rows held at a time when run_filter hands them on (``rows``): 1.3 MB instead of 48 for a
 # 1 h 200 Hz run at 50 Hz; the solution converts them in slices of the same length (pipeline/solution.py)
 ROW_BLOCK = 5000
 
