@@ -125,18 +125,73 @@ def write_groups(f: h5py.File, groups: dict[str, Group]) -> None:
         grp = f.require_group(name)
         for k, v in sorted(g.attrs.items()):
             grp.attrs[k] = _attr_value(v)
-        spec = GROUPS.get(name, {})
         for col, arr in g.columns.items():
-            # Sensor samples (float mantissas) barely compress; only integer/flag columns are gzipped.
-            compress = arr.size > 4096 and arr.dtype.kind in "iub"
-            ds = grp.create_dataset(col, data=arr, compression="gzip" if compress else None, shuffle=compress)
-            c = spec.get(col)
-            if c is not None:
-                ds.attrs["units"] = c.units
-                if c.frame:
-                    ds.attrs["frame"] = c.frame
-            elif col in g.attrs.get("_units", {}):
-                ds.attrs["units"] = g.attrs["_units"][col]
+            ds = grp.create_dataset(col, data=arr, **_storage(arr))
+            _column_attrs(ds, name, col, g.attrs.get("_units", {}))
+
+
+def _storage(arr: np.ndarray) -> dict:
+    # Sensor samples (float mantissas) barely compress; only integer/flag columns are gzipped.
+    compress = arr.size > 4096 and arr.dtype.kind in "iub"
+    return {"compression": "gzip" if compress else None, "shuffle": compress}
+
+
+def _column_attrs(ds: h5py.Dataset, group: str, col: str, units: dict) -> None:
+    """A dataset's ``units`` (and ``frame``) from the schema, else from the group's ``_units``."""
+    c = GROUPS.get(group, {}).get(col)
+    if c is not None:
+        ds.attrs["units"] = c.units
+        if c.frame:
+            ds.attrs["frame"] = c.frame
+    elif col in units:
+        ds.attrs["units"] = units[col]
+
+
+class GroupAppender:
+    """Rows added to one group of an open file as a run goes: datasets that grow (chunked by the
+    first rows' count, their extent doubled when full: few resizes), cast to the schema's dtypes
+    and with its units. :meth:`close` trims them to the rows written and checks the group complete."""
+
+    def __init__(self, f: h5py.File, group: str) -> None:
+        self.group, self.spec = group, GROUPS[group]
+        self.grp = f.require_group(group)
+        # per column: [dataset, rows written, extent, chunk rows, whole chunks written raw]
+        self.columns: dict[str, list] = {}
+
+    def append(self, columns: dict[str, np.ndarray]) -> None:
+        for name, arr in columns.items():
+            a = np.asarray(arr).astype(self.spec[name].dtype, copy=False)  # KeyError: an undeclared column
+            col = self.columns.get(name)
+            if col is None:
+                storage = _storage(a)
+                ds = self.grp.create_dataset(name, shape=a.shape, maxshape=(None, *a.shape[1:]), dtype=a.dtype,
+                                             chunks=(max(1, len(a)), *a.shape[1:]), **storage)
+                _column_attrs(ds, self.group, name, {})
+                col = self.columns[name] = [ds, 0, len(a), max(1, len(a)), storage["compression"] is None]
+            ds, start, extent, chunk, raw = col
+            stop = start + len(a)
+            if stop > extent:
+                col[2] = max(stop, 2 * extent)
+                ds.resize(col[2], axis=0)
+            if raw and len(a) == chunk and start % chunk == 0 and a.flags.c_contiguous:
+                ds.id.write_direct_chunk((start,) + (0,) * (a.ndim - 1), a)  # a whole chunk: no selection (speed)
+            elif len(a):
+                ds[start:stop] = a
+            col[1] = stop
+
+    def close(self) -> int:
+        """The group's row count; every required column there, all of one length."""
+        missing = [n for n, c in self.spec.items() if c.required and n not in self.columns]
+        if missing:
+            raise KeyError(f"{self.group}: missing columns {missing}")
+        rows = {name: col[1] for name, col in self.columns.items()}
+        if len(set(rows.values())) > 1:
+            raise ValueError(f"{self.group}: columns of different lengths {rows}")
+        for col in self.columns.values():
+            if col[2] != col[1]:
+                col[0].resize(col[1], axis=0)
+                col[2] = col[1]
+        return next(iter(rows.values()))
 
 
 def replace_group(trial_path: Path, dest: Path, group: Group) -> Path:

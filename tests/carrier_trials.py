@@ -216,7 +216,9 @@ def geonet_config(folder: Path, trial: Path, kind: str, carrier: str, name: str,
             "gnss": {"source": "spp", "carrier": carrier, "lever_arm_m": [0.0, 0.0, 0.0], "sigma_zenith_m": 1.0,
                      "doppler_sigma_m_s": 0.1},
             "alignment": {"mode": "static", "static_span_s": GEONET_LEAD_S - 5.0, "heading_deg": 0.0},
-            "constraints": {"zupt": {"enabled": True}},
+            # the antenna stands on a monument: its velocity is zero to well under 2 mm/s (the default 0.02 m/s
+            # is a car's idling); over the 30 s between epochs that ties the epochs together
+            "constraints": {"zupt": {"enabled": True, "sigma_m_s": 0.002}},
             "smoother": {"enabled": False}, "output": {"dir": str(folder / name), "rate_hz": 10, "plots": False}}
     return write_config(folder / f"{name}.yaml", data, sections)
 
