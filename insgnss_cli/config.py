@@ -332,6 +332,12 @@ class GnssCfg(_Strict):
     tdcp_sigma_m: float = Field(0.01, ge=0.0001, description=(
         "gnss.carrier tdcp: σ of one satellite's time-differenced phase at zenith, m (both epochs' noise, "
         "multipath change and atmosphere change), / sin(elevation); at least 0.1 mm. Example: 0.01"))
+    carrier_fix_max_sigma_m: float = Field(0.02, gt=0, description=(
+        "gnss.carrier rtk: an epoch counts as fixed (carrier_status 1) when the validated fix leaves the antenna "
+        "position σ (3D) within this, m; a partial fix of wide-lane-like combinations (σ a few cm) is held but "
+        "reported float. Stricter than rtk.fix_max_sigma_m (0.05, the GNSS-only engine's): inside the INS a "
+        "partial fix after an outage or a canyon is the rule, and a 'fixed' epoch should be cm-level. "
+        "Example: 0.02"))
     carrier_slip_sigma: float = Field(6.0, gt=0, description=(
         "gnss.carrier: a phase row whose innovation exceeds this many σ of the INS-predicted value is a cycle "
         "slip: its ambiguity restarts (rtk) or the satellite's pair is dropped (tdcp). Example: 6"))

@@ -43,7 +43,7 @@ def carrier_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, obs, epo
         settings = cfg.rtk.settings()
         check_base_position(base_obs, base_epochs, eph, glo, r_base, settings.base_check_m, alpha, beta)
         inp = prepare(obs, trial["gnss/epochs"].columns, base_obs, base_epochs, r_base, eph, glo, settings)
-        carrier = RtkCarrier(inp, settings, layout, lever, g.carrier_slip_sigma)
+        carrier = RtkCarrier(inp, settings, layout, lever, g.carrier_slip_sigma, g.carrier_fix_max_sigma_m)
     else:
         from insgnss_cli.estimation.measurements.tdcp import TdcpCarrier, TdcpSettings
 

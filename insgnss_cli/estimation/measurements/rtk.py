@@ -19,8 +19,8 @@ At each rover epoch with a base epoch within ``rtk.max_age_s`` (``gnss.rtk.arcs`
    the success-rate bound (``gnss.rtk.resolve``); a validated fix is fed back as fix-and-hold
    pseudo-measurements T b = ǎ of σ ``rtk.hold_sigma_cycles`` (only the rows the filter knows less
    well than that, ``arcs.loose_hold_rows``): the fixed solution conditions the INS through its
-   correlation with the ambiguities. The epoch is *fixed* when the fix's position σ (3D) is within
-   ``rtk.fix_max_sigma_m``.
+   correlation with the ambiguities. The epoch is *fixed* when the fix's antenna position σ (3D) is
+   within ``gnss.carrier_fix_max_sigma_m`` (2 cm: a partial wide-lane-like fix is held but float).
 
 The DD model is linear in the appended states, so in the UKF they get no sigma points: the
 sigma points of the INS states give the DD innovations (``batch``) and the update is the joint
@@ -55,8 +55,9 @@ class RtkCarrier:
     """The INS filter's RTK updates on one rover–base pair (module docstring)."""
 
     def __init__(self, inp: arcs.PairInputs, cfg: RtkSettings, layout: StateLayout, lever_b: np.ndarray,
-                 slip_sigma: float) -> None:
+                 slip_sigma: float, fix_max_sigma_m: float) -> None:
         self.inp, self.cfg, self.layout, self.lever, self.slip_sigma = inp, cfg, layout, lever_b, slip_sigma
+        self.fix_max_sigma_m = fix_max_sigma_m
         self.n_s = len(inp.plan.sats)
         self.states = AppendedStates(layout.n, self.n_s * (N_SLOTS + 1))
         self.book = arcs.Arcs(inp, cfg.max_gap_s)
@@ -210,7 +211,7 @@ class RtkCarrier:
         if out.fix is None:
             self.log.add(t, FLOAT, ratio)
             return None
-        precise = np.sqrt(np.trace(out.fix.P_r)) <= cfg.fix_max_sigma_m
+        precise = np.sqrt(np.trace(out.fix.P_r)) <= self.fix_max_sigma_m
         self.log.add(t, FIXED if precise else FLOAT, ratio)
         T = out.fix.T
         loose = arcs.loose_hold_rows(T, P_ar, cfg.hold_sigma_cycles)
