@@ -50,6 +50,12 @@ from insgnss_cli.gnss.rtk.engine import DdEpochModel, RtkSettings
 from insgnss_cli.gnss.rtk.observations import N_SLOTS
 from insgnss_cli.gnss.rtk.resolve import resolve
 
+# AR tries the ambiguities settled for this many epochs first (RTKLIB's lock count): a satellite just
+# risen or restarted after a slip would otherwise fail the ratio test of the whole set at every epoch
+# until it has settled, and partial AR would search again without it; when the settled set fails (or
+# is too small) the whole set is tried as before
+SETTLED_EPOCHS = 5
+
 
 class RtkCarrier:
     """The INS filter's RTK updates on one rover–base pair (module docstring)."""
@@ -64,6 +70,7 @@ class RtkCarrier:
         self.log = CarrierLog(slips=dict(inp.slip_counts))
         self.iono_on: bool | None = None  # decided at the first epoch (baseline length)
         self.sat_id = (inp.plan.system * 100 + inp.plan.prn).astype(np.int64)  # 100·system + PRN (tc.py)
+        self.started = np.zeros(self.n_s * N_SLOTS, dtype=np.int64)  # rover epoch of each ambiguity's (re)start
 
     def summary(self, windows: Sequence[tuple[float, float]], t0: float) -> dict:
         return carrier_summary(self.log, "rtk", windows, t0)
@@ -107,6 +114,7 @@ class RtkCarrier:
             s_i, f_i = np.nonzero(new)
             st.reset(self.amb(s_i, f_i), (sd_phase0[s_i, f_i] - sd_code0[s_i, f_i]) / lam[s_i, f_i],
                      cfg.sigma_amb0_cycles, cfg.q_amb_cycles_rt_s)
+            self.started[self.amb(s_i, f_i)] = k
             self.log.resets += len(s_i)
         baseline_m = float(np.linalg.norm(r_a - inp.r_base))
         if self.iono_on is None:
@@ -160,6 +168,7 @@ class RtkCarrier:
                 lam = self.inp.lam[s_m, f_m]
                 self.states.reset(self.amb(s_m, f_m), (sd_phase0[s_m, f_m] - sd_code0[s_m, f_m]) / lam,
                                   self.cfg.sigma_amb0_cycles, self.cfg.q_amb_cycles_rt_s)
+                self.started[self.amb(s_m, f_m)] = k
                 self.log.count("ins", len(bad))
                 self.log.resets += len(bad)
                 em = self._model(k, int(self.inp.bidx[k]), em.dd)
@@ -205,8 +214,16 @@ class RtkCarrier:
         fixable, groups, el_c = arcs.ar_candidates(inp, k, b, ctx["amb_used"], cfg.ar_elevation_mask_rad)
         pos = np.full(len(st.x), -1)
         pos[c] = 3 + np.arange(n_b)
-        cand = pos[ctx["amb_used"][fixable]]
-        out = resolve(x_ar, 0.5 * (P_ar + P_ar.T), cand, groups, el_c, ctx["em"].normalised_phase_residuals, cfg.ar)
+        amb = ctx["amb_used"][fixable]
+        cand = pos[amb]
+        P_ar = 0.5 * (P_ar + P_ar.T)
+        settled = k - self.started[amb] >= SETTLED_EPOCHS
+        out = None
+        if 0 < settled.sum() < len(settled):  # the settled ones first (SETTLED_EPOCHS)
+            out = resolve(x_ar, P_ar, cand[settled], groups[settled], el_c[settled],
+                          ctx["em"].normalised_phase_residuals, cfg.ar)
+        if out is None or out.fix is None:
+            out = resolve(x_ar, P_ar, cand, groups, el_c, ctx["em"].normalised_phase_residuals, cfg.ar)
         ratio = out.ratio if np.isfinite(out.ratio) else 999.0
         if out.fix is None:
             self.log.add(t, FLOAT, ratio)
