@@ -84,13 +84,21 @@ class DdSet:
 
 def pick_references(system: np.ndarray, el: np.ndarray, usable: np.ndarray, slots: tuple[int, ...]
                     ) -> dict[tuple[int, int], int]:
-    """The highest satellite of each (system, slot) among usable ones (usable (S, F))."""
+    """The highest satellite of each (system, slot) among usable ones (usable (S, F)), for the systems
+    with at least two; keys in slot order, then system order (the order of the DD rows)."""
     refs = {}
     for f in slots:
-        for sysc in np.unique(system):
-            cand = np.flatnonzero((system == sysc) & usable[:, f])
-            if len(cand) >= 2:
-                refs[(int(sysc), f)] = int(cand[np.argmax(el[cand])])
+        idx = np.flatnonzero(usable[:, f])
+        if len(idx) < 2:
+            continue
+        sysv = system[idx]
+        order = idx[np.lexsort((-el[idx], sysv))]  # by system, highest first (stable: the lower index on ties)
+        s_ord = system[order]
+        first = np.r_[True, s_ord[1:] != s_ord[:-1]]
+        count = np.diff(np.r_[np.flatnonzero(first), len(order)])
+        for j, n in zip(order[first], count, strict=True):
+            if n >= 2:
+                refs[(int(system[j]), f)] = int(j)
     return refs
 
 
