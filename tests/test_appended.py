@@ -122,5 +122,6 @@ def test_carrier_bad_settings_end_in_one_line(sets, needle, tmp_path):
     p = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
     assert p.returncode == 2, p.stderr
     assert needle in p.stderr and "Traceback" not in p.stderr, p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1
+    errors = [line for line in p.stderr.splitlines() if not line.startswith("note:")]  # (a cold numba cache says so)
+    assert len(errors) == 1 and errors[0].startswith("insgnss: error: gnss.carrier"), p.stderr
     assert not (tmp_path / "out").exists()

@@ -356,11 +356,15 @@ def carrier_rows(report: Mapping) -> list[list[str]]:
     c = report.get("carrier")
     if not c:
         return []
-    rows = [["mode", str(c["mode"])], ["carrier epochs", str(c["epochs"])],
-            ["fixed / float / no carrier update", f"{c['fixed_fraction']:.1%} / {c['float_fraction']:.1%} / "
-                                                  f"{c['none_fraction']:.1%}"],
-            ["slips found", ", ".join(f"{k} {v}" for k, v in c.get("slips", {}).items() if v) or "none"],
-            ["ambiguity restarts", str(c.get("ambiguity_resets", 0))]]
+    rows = [["mode", str(c.get("mode"))]]
+    if "epochs" in c:
+        rows.append(["carrier epochs", str(c["epochs"])])
+    fractions = [c.get(k) for k in ("fixed_fraction", "float_fraction", "none_fraction")]
+    rows.append(["fixed / float / no carrier update", " / ".join("—" if f is None else f"{f:.1%}" for f in fractions)])
+    if "slips" in c:
+        rows.append(["slips found", ", ".join(f"{k} {v}" for k, v in c["slips"].items() if v) or "none"])
+    if "ambiguity_resets" in c:
+        rows.append(["ambiguity restarts", str(c["ambiguity_resets"])])
     for (a, b), s, e in zip(c.get("outage_windows_s", []), c.get("refix_s", []), c.get("refix_epochs", []),
                             strict=False):
         rows.append([f"re-fix after the outage {a:.0f}–{b:.0f} s",

@@ -20,8 +20,8 @@ from insgnss_cli.store import Trial
 def check_carrier(cfg: Config) -> None:
     """gnss.carrier needs tight coupling (the phase is a raw observation, like the pseudorange)."""
     if cfg.gnss.carrier != "none" and cfg.filter.coupling != "tc":
-        raise InputError(f"gnss.carrier: {cfg.gnss.carrier} needs filter.coupling: tc (carrier phase is a raw "
-                         "observation; with lc use gnss.source: rtk)", "gnss.carrier")
+        raise InputError(f"{cfg.gnss.carrier} needs filter.coupling: tc (carrier phase is a raw observation; with "
+                         "lc use gnss.source: rtk)", "gnss.carrier")
 
 
 def carrier_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, obs, epoch_t: np.ndarray,
