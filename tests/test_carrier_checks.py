@@ -117,15 +117,12 @@ def _largest_cut_distance(runs: dict, carrier: str) -> float:
     return float(np.max(np.hypot(d_enu[:, 0], d_enu[:, 1])))
 
 
-WALK_TARGET = ("issue 24 target not met (2026-12-24, main 9925850): largest departure 1.17 m with tdcp against "
-               "1.25 m with none (target <= 0.62 m); gnss.tdcp_sigma_m 0.003 / 0.03: 1.41 / 1.20 m")
-
-
-@pytest.mark.xfail(strict=True, reason=WALK_TARGET)
 def test_walk_tdcp_halves_the_departure_with_three_satellites(walk_runs):
     """Issue 24: with the satellites cut to 3 for 20 s from 60 s, the largest horizontal distance inside
     the window between the cut and the uncut run is, with ``gnss.carrier: tdcp``, at most half of
-    that with ``none`` (the TDCP relative-position rows keep the track where 3 pseudoranges cannot)."""
+    that with ``none`` (the TDCP relative-position rows keep the track where 3 pseudoranges cannot).
+    Measured 0.39 m against 1.25 m (2026-12-24); 1.17 m while TDCP took BeiDou's B1I phase, which this
+    receiver does not track: the cut left it two Galileo satellites, one row."""
     d_none = _largest_cut_distance(walk_runs, "none")
     d_tdcp = _largest_cut_distance(walk_runs, "tdcp")
     assert d_none > 0.0

@@ -50,9 +50,11 @@ def carrier_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, obs, epo
         eph = trial["gnss/ephemeris"].columns if "gnss/ephemeris" in trial else None
         glo = trial["gnss/glonass_ephemeris"].columns if "gnss/glonass_ephemeris" in trial else None
         settings = cfg.rtk.settings()
+        from insgnss_cli.pipeline.observations import gnss_choice
+
         carrier = TdcpCarrier(obs, trial["gnss/epochs"].columns, eph, glo, layout, lever,
                               TdcpSettings(g.elevation_mask_deg * np.pi / 180.0, g.tdcp_sigma_m, g.carrier_slip_sigma,
-                                           settings))
+                                           settings), gnss_choice(trial, cfg)[1])
     carrier.loop_epochs = carrier.epochs(t_true, t_start, windows, imu_dt_s)
     return carrier
 

@@ -58,9 +58,10 @@ class TdcpSettings:
 class TdcpCarrier:
     """The INS filter's TDCP updates on the rover's first-frequency phase (module docstring)."""
 
-    def __init__(self, obs, epochs, eph, glo_eph, layout: StateLayout, lever_b: np.ndarray, s: TdcpSettings) -> None:
+    def __init__(self, obs, epochs, eph, glo_eph, layout: StateLayout, lever_b: np.ndarray, s: TdcpSettings,
+                 signals: dict[int, bytes] | None = None) -> None:
         systems = tuple(int(x) for x in np.unique(np.asarray(obs["system"])) if int(x) != SYSTEMS["SBAS"])
-        plan = plan_signals(obs, obs, systems, (0,))
+        plan = plan_signals(obs, obs, systems, (0,), signals)  # the TC's signal of each system first
         self.plan, self.s, self.layout, self.lever = plan, s, layout, lever_b
         rov = build_receiver(obs, epochs, plan, eph, glo_eph)
         self.rov, self.omega, self.lam = rov, omega_of(plan), plan.wavelength[:, 0]

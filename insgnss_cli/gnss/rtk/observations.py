@@ -75,8 +75,10 @@ class SignalPlan:
 
 
 def plan_signals(rover: Mapping[str, np.ndarray], base: Mapping[str, np.ndarray], systems: tuple[int, ...],
-                 slots: tuple[int, ...]) -> SignalPlan:
-    """The satellites both receivers observe and the code of each (system, slot)."""
+                 slots: tuple[int, ...], first: Mapping[int, bytes] | None = None) -> SignalPlan:
+    """The satellites both receivers observe and the code of each (system, slot); ``first``: a code per
+    system preferred in slot 0 (the time-differenced phase of the rover alone takes the TC's signal,
+    e.g. BeiDou B3I C6I where a receiver has no B1I)."""
     warnings: list[str] = []
     codes: dict[tuple[int, int], bytes] = {}
     r_sys, b_sys = np.asarray(rover["system"]), np.asarray(base["system"])
@@ -86,6 +88,8 @@ def plan_signals(rover: Mapping[str, np.ndarray], base: Mapping[str, np.ndarray]
         have_b = set(np.unique(b_sig[b_sys == sysc]).tolist())
         for f in slots:
             prefs = SLOT_CODES.get(sysc, ((), (), ()))[f]
+            if f == 0 and first and first.get(sysc):
+                prefs = (first[sysc], *prefs)
             both = [c for c in prefs if c in have_r and c in have_b]
             if both:
                 codes[(sysc, f)] = both[0]
