@@ -107,15 +107,8 @@ class RtkCarrier:
         new, gone = self.book.step(k, b, float(inp.rov.t[k]), phase_ok, st.active[all_amb].reshape(self.n_s, N_SLOTS))
         if gone.any():
             st.drop(self.amb(*np.nonzero(gone)))
-        lam = inp.lam
-        zr = ddm.zero_diff(inp.rov.sat_r[k], inp.rov.cdt[k], inp.omega, r_a, inp.rov.psr[k], inp.rov.phase[k], lam)
-        sd_code0, sd_phase0 = zr.code - inp.zb.code[b], zr.phase - inp.zb.phase[b]
         if new.any():
-            s_i, f_i = np.nonzero(new)
-            st.reset(self.amb(s_i, f_i), (sd_phase0[s_i, f_i] - sd_code0[s_i, f_i]) / lam[s_i, f_i],
-                     cfg.sigma_amb0_cycles, cfg.q_amb_cycles_rt_s)
-            self.started[self.amb(s_i, f_i)] = k
-            self.log.resets += len(s_i)
+            self._restart(k, r_a, *np.nonzero(new))
         baseline_m = float(np.linalg.norm(r_a - inp.r_base))
         if self.iono_on is None:
             self.iono_on = cfg.iono_estimate_above_m is not None and baseline_m > cfg.iono_estimate_above_m
@@ -133,8 +126,19 @@ class RtkCarrier:
         dd = ddm.build_dd(inp.plan.system, var_sd, code_ok, phase_ok, refs_p, refs_c, cfg.code_phase_ratio)
         if not len(dd.sat):
             return None
-        em = self._model(k, b, dd)
-        return em, (sd_code0, sd_phase0), np.flatnonzero(phase_ok.ravel())
+        return self._model(k, b, dd), np.flatnonzero(phase_ok.ravel())
+
+    def _restart(self, k: int, r_a: np.ndarray, s_i: np.ndarray, f_i: np.ndarray) -> None:
+        """New arcs of the ambiguities (s_i, f_i) at rover epoch k: SD phase − SD code at the antenna r_a,
+        in cycles (σ rtk.sigma_ambiguity_init_cycles), uncorrelated."""
+        inp, cfg = self.inp, self.cfg
+        b = int(inp.bidx[k])
+        zr = ddm.zero_diff(inp.rov.sat_r[k], inp.rov.cdt[k], inp.omega, r_a, inp.rov.psr[k], inp.rov.phase[k], inp.lam)
+        sd_code0, sd_phase0 = zr.code - inp.zb.code[b], zr.phase - inp.zb.phase[b]
+        self.states.reset(self.amb(s_i, f_i), (sd_phase0[s_i, f_i] - sd_code0[s_i, f_i]) / inp.lam[s_i, f_i],
+                          cfg.sigma_amb0_cycles, cfg.q_amb_cycles_rt_s)
+        self.started[self.amb(s_i, f_i)] = k
+        self.log.resets += len(s_i)
 
     def _model(self, k: int, b: int, dd: ddm.DdSet) -> DdEpochModel:
         """The engine's DD model with the appended states in joint order as its columns 3..."""
@@ -160,17 +164,12 @@ class RtkCarrier:
             if prep is None:
                 ctx.clear()
                 return None
-            em, (sd_code0, sd_phase0), amb_used = prep
+            em, amb_used = prep
             z, H, R = self._joint_rows(em, r_a, Hp)
             bad = self._slipped(z, H, R, em.dd)
             if len(bad):  # the INS says these phases jumped: new arcs, then the model again
-                s_m, f_m = em.dd.sat[bad], em.dd.slot[bad]
-                lam = self.inp.lam[s_m, f_m]
-                self.states.reset(self.amb(s_m, f_m), (sd_phase0[s_m, f_m] - sd_code0[s_m, f_m]) / lam,
-                                  self.cfg.sigma_amb0_cycles, self.cfg.q_amb_cycles_rt_s)
-                self.started[self.amb(s_m, f_m)] = k
+                self._restart(k, r_a, em.dd.sat[bad], em.dd.slot[bad])
                 self.log.count("ins", len(bad))
-                self.log.resets += len(bad)
                 em = self._model(k, int(self.inp.bidx[k]), em.dd)
                 z, H, R = self._joint_rows(em, r_a, Hp)
             ctx.update(em=em, amb_used=amb_used, n_phase=int(em.dd.phase.sum()))
