@@ -61,18 +61,25 @@ def geonet_static_imu_trial(folder: Path, imu_rate_hz: float = 100.0) -> Path:
 
 
 # ------------------------------------------------------------------ a short simulated drive with a base
-SHORT_DRIVE = {
-    "seed": 24,
-    "start": {"lat_deg": 45.07, "lon_deg": 7.69, "h_m": 240.0, "heading_deg": 15.0, "sow_s": 345600.0},
-    "motion": [{"kind": "static", "duration_s": 40}, {"kind": "accelerate", "to_speed_m_s": 10, "duration_s": 10},
-               {"kind": "turn", "rate_deg_s": 6, "duration_s": 15}, {"kind": "cruise", "duration_s": 30},
-               {"kind": "turn", "rate_deg_s": -6, "duration_s": 15}, {"kind": "cruise", "duration_s": 20}],
-    "imu": {"rate_hz": 100, "preset": "adis16488"},
-    "gnss": {"systems": ["GPS", "GALILEO"], "signals": {"GPS": ["C1C", "C2S"], "GALILEO": ["C1C", "C5Q"]},
-             "lever_arm_m": [0.0, 0.4, 1.3]},
-    "base": {"offset_enu_km": [1.5, 1.2, 0.0]},
-    "outputs": {"rinex": False},
-}  # fmt: skip
+def drive_with_base(seed: int, static_s: float, cruise_s: tuple[float, float]) -> dict:
+    """A simulator scenario: ``static_s`` standing, then 10 m/s with two turns and cruises of ``cruise_s``
+    s, GPS + Galileo on two frequencies (L1 + L2C, E1 + E5a), a base 1.9 km away (1.5 km E, 1.2 km N)."""
+    return {
+        "seed": seed,
+        "start": {"lat_deg": 45.07, "lon_deg": 7.69, "h_m": 240.0, "heading_deg": 15.0, "sow_s": 345600.0},
+        "motion": [{"kind": "static", "duration_s": static_s},
+                   {"kind": "accelerate", "to_speed_m_s": 10, "duration_s": 10},
+                   {"kind": "turn", "rate_deg_s": 6, "duration_s": 15}, {"kind": "cruise", "duration_s": cruise_s[0]},
+                   {"kind": "turn", "rate_deg_s": -6, "duration_s": 15}, {"kind": "cruise", "duration_s": cruise_s[1]}],
+        "imu": {"rate_hz": 100, "preset": "adis16488"},
+        "gnss": {"systems": ["GPS", "GALILEO"], "signals": {"GPS": ["C1C", "C2S"], "GALILEO": ["C1C", "C5Q"]},
+                 "lever_arm_m": [0.0, 0.4, 1.3]},
+        "base": {"offset_enu_km": [1.5, 1.2, 0.0]},
+        "outputs": {"rinex": False},
+    }
+
+
+SHORT_DRIVE = drive_with_base(24, 40, (30, 20))
 
 
 def short_drive_trial(folder: Path) -> Path:

@@ -20,20 +20,9 @@ from insgnss_cli.simulate.run import run_scenario
 from insgnss_cli.simulate.scenario import Scenario
 from insgnss_cli.store import Trial
 from insgnss_cli.yamlio import parse_model
-from tests.carrier_trials import antenna_truth_e
+from tests.carrier_trials import antenna_truth_e, drive_with_base
 
-SCENARIO = {
-    "seed": 5,
-    "start": {"lat_deg": 45.07, "lon_deg": 7.69, "h_m": 240.0, "heading_deg": 15.0, "sow_s": 345600.0},
-    "motion": [{"kind": "static", "duration_s": 60}, {"kind": "accelerate", "to_speed_m_s": 10, "duration_s": 10},
-               {"kind": "turn", "rate_deg_s": 6, "duration_s": 15}, {"kind": "cruise", "duration_s": 60},
-               {"kind": "turn", "rate_deg_s": -6, "duration_s": 15}, {"kind": "cruise", "duration_s": 40}],
-    "imu": {"rate_hz": 100, "preset": "adis16488"},
-    "gnss": {"systems": ["GPS", "GALILEO"], "signals": {"GPS": ["C1C", "C2S"], "GALILEO": ["C1C", "C5Q"]},
-             "lever_arm_m": [0.0, 0.4, 1.3]},
-    "base": {"offset_enu_km": [1.5, 1.2, 0.0]},
-    "outputs": {"rinex": False},
-}  # fmt: skip
+SCENARIO = drive_with_base(5, 60, (60, 40))
 RTK_SET: list[str] = []  # the defaults: every frequency (L1 + L2C, E1 + E5a)
 
 
