@@ -69,6 +69,9 @@ class RtkCarrier:
         self.book = arcs.Arcs(inp, cfg.max_gap_s)
         self.log = CarrierLog(slips=dict(inp.slip_counts))
         self.iono_on: bool | None = None  # decided at the first epoch (baseline length)
+        self.last_t: float | None = None  # the last carrier epoch's rover time
+        dt = np.diff(inp.rov.t)
+        self.interval_s = float(np.median(dt)) if len(dt) else 1.0
         self.sat_id = (inp.plan.system * 100 + inp.plan.prn).astype(np.int64)  # 100·system + PRN (tc.py)
         self.started = np.zeros(self.n_s * N_SLOTS, dtype=np.int64)  # rover epoch of each ambiguity's (re)start
 
@@ -115,6 +118,12 @@ class RtkCarrier:
         iono_sats = np.flatnonzero(code_ok.any(axis=1)) if self.iono_on else np.zeros(0, dtype=np.int64)
         if len(iono_sats):
             fresh = arcs.fresh_iono(st.active[self.iono(iono_sats)], phase_ok[iono_sats], new[iono_sats])
+            t_k = float(inp.rov.t[k])
+            if self.last_t is not None and t_k - self.last_t > 2.0 * self.interval_s and new[phase_ok].all():
+                # after an outage the receiver lost lock on every satellite, the ionosphere went on as its
+                # random walk says: its states are kept, so that the INS re-fixes on what it knew
+                fresh &= ~st.active[self.iono(iono_sats)]
+            self.last_t = t_k
             if fresh.any():
                 st.reset(self.iono(iono_sats[fresh]), 0.0, max(cfg.iono_sigma_m_per_10km * baseline_m / 1e4, 1e-3),
                          cfg.iono_noise_m_rt_s_per_10km * baseline_m / 1e4)
