@@ -166,3 +166,30 @@ def test_simulated_drive_rtk_fixed_epochs_are_right(drive, kind):
     assert h_rms <= 0.02, h_rms
     assert report["carrier"]["mode"] == "rtk"
     assert int((s.status == CARRIER_FIXED).sum()) == report["carrier"]["fixed_epochs"]  # solution.h5 = report.json
+
+
+def test_rtk_refixes_at_once_after_a_full_outage(tmp_path):
+    """A 10 s outage of the simulated receiver (it loses lock on every satellite) on the short drive
+    with a base, its SD ionosphere estimated: the INS re-fixes at the first or second epoch back on its
+    predicted position, and no fixed epoch is more than 5 cm (3D) from the truth. (Where keeping the
+    ionosphere states across such an outage matters is the 10 km urban drive, benchmarks/
+    score_urban_rtk.py: 1, 1, 2 epochs against 5, 5, 5; on this 1.9 km baseline both re-fix at once.)"""
+    from insgnss_cli.simulate.run import run_scenario
+    from insgnss_cli.simulate.scenario import Scenario
+    from insgnss_cli.yamlio import parse_model
+    from tests.carrier_trials import drive_with_base
+
+    sc = drive_with_base(24, 40, (30, 20))
+    sc["gnss"]["outages"] = [[75.0, 85.0]]
+    run_scenario(parse_model(Scenario, sc, "outage-drive"), tmp_path / "sim")
+    trial = tmp_path / "sim" / "trial.h5"
+    # the SD ionosphere estimated on this 1.9 km baseline too (rtk.iono_estimate_above_km), as on a long one
+    report = _process(drive_config(tmp_path, trial, "ekf", "rtk", "out", gnss={"outages": [[75.0, 85.0]]},
+                                   rtk={"iono_estimate_above_km": 1.0}))
+    c = report["carrier"]
+    assert c["slips"].get("locktime", 0) > 0  # the receiver did lose lock
+    assert c["refix_epochs"][0] is not None and c["refix_epochs"][0] <= 2, c["refix_epochs"]
+    s = epoch_scores(solution_columns(tmp_path / "out"), truth_reference(tmp_path / "sim" / "truth.h5"),
+                     Trial(trial)["gnss/epochs"]["t"])
+    fixed = s.status == CARRIER_FIXED
+    assert fixed.any() and np.all(np.linalg.norm(s.pos_enu_m[fixed], axis=1) <= 0.05)
