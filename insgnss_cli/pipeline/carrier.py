@@ -24,14 +24,14 @@ def check_carrier(cfg: Config) -> None:
                          "lc use gnss.source: rtk)", "gnss.carrier")
 
 
-def carrier_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, obs, epoch_t: np.ndarray,
-                  clock_at_tag_m: np.ndarray, t_start: float, windows: list[tuple[float, float]], imu_dt_s: float):
-    """The run's carrier updates (module docstring); ``obs`` the TC stage's selected observations,
-    ``clock_at_tag_m`` the SPP receiver clock at each trial epoch ``epoch_t``, ``imu_dt_s`` the IMU interval."""
-    check_carrier(cfg)
+def carrier_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, obs, signals: dict[int, bytes],
+                  epoch_t: np.ndarray, clock_at_tag_m: np.ndarray, t_start: float, windows: list[tuple[float, float]],
+                  imu_dt_s: float):
+    """The carrier updates of ``gnss.carrier`` rtk or tdcp (module docstring; :func:`check_carrier` first):
+    ``obs`` the carrier observations (``observations.carrier_observations``), ``signals`` the TC signal of
+    each system, ``clock_at_tag_m`` the SPP receiver clock at each trial epoch ``epoch_t``, ``imu_dt_s`` the
+    IMU interval."""
     g = cfg.gnss
-    if g.carrier == "none":
-        return None
     t_true = np.asarray(epoch_t, dtype=float) - np.asarray(clock_at_tag_m, dtype=float) / C_LIGHT
     if g.carrier == "rtk":
         from insgnss_cli.estimation.measurements.rtk import RtkCarrier
@@ -50,11 +50,9 @@ def carrier_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, obs, epo
         eph = trial["gnss/ephemeris"].columns if "gnss/ephemeris" in trial else None
         glo = trial["gnss/glonass_ephemeris"].columns if "gnss/glonass_ephemeris" in trial else None
         settings = cfg.rtk.settings()
-        from insgnss_cli.pipeline.observations import gnss_choice
-
         carrier = TdcpCarrier(obs, trial["gnss/epochs"].columns, eph, glo, layout, lever,
                               TdcpSettings(g.elevation_mask_deg * np.pi / 180.0, g.tdcp_sigma_m, g.carrier_slip_sigma,
-                                           settings), gnss_choice(trial, cfg)[1])
+                                           settings), signals)
     carrier.loop_epochs = carrier.epochs(t_true, t_start, windows, imu_dt_s)
     return carrier
 

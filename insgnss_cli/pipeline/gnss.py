@@ -210,8 +210,8 @@ def tc_setup(trial: Trial, cfg: Config, layout, lever: np.ndarray, t0: float, sp
         isb0.append(float(np.median(near)) if len(near) else 0.0)
     clock0 = np.concatenate((clock0, isb0))
     carrier = None if g.carrier == "none" else carrier_setup(
-        trial, cfg, layout, lever, carrier_observations(trial, cfg, t0), ep["t"], clock_at_tag, t_start, windows,
-        imu_dt_s)
+        trial, cfg, layout, lever, carrier_observations(trial, cfg, t0), signals, ep["t"], clock_at_tag, t_start,
+        windows, imu_dt_s)
     return epochs, clock0, model, carrier, {"tc_epochs": len(epochs), "mask_deg": g.elevation_mask_deg,
                             "sigma_zenith_m": g.sigma_zenith_m,
                             "isb_systems": [SYSTEM_NAMES[x] for x in layout.isb_systems],

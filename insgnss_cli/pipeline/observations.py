@@ -124,14 +124,14 @@ def carrier_observations(trial: Trial, cfg: Config, t0: float) -> dict:
     """The raw observations of the carrier-phase updates (``gnss.carrier``): every signal of the
     configured systems (the phase model picks its frequencies, rtk.frequencies), without the
     satellites that ``gnss.visibility`` removed from an epoch (:func:`selected_observations`)."""
-    systems, _, _ = gnss_choice(trial, cfg)
+    systems, signals, _ = gnss_choice(trial, cfg)
     obs = trial["gnss/obs"].columns
     _, keep, _ = selected_observations(trial, cfg, t0)
     key = (np.asarray(obs["epoch"], dtype=np.int64) * 100_000 + np.asarray(obs["system"], dtype=np.int64) * 1000
            + np.asarray(obs["prn"], dtype=np.int64))
     from insgnss_cli.estimation.measurements.tc import signal_rows
 
-    dropped = np.unique(key[signal_rows(obs, gnss_choice(trial, cfg)[1], systems) & ~keep])
+    dropped = np.unique(key[signal_rows(obs, signals, systems) & ~keep])
     rows = np.isin(np.asarray(obs["system"]), systems) & ~np.isin(key, dropped)
     return {k: np.asarray(v)[rows] for k, v in obs.items()}
 

@@ -119,8 +119,11 @@ class TdcpCarrier:
 
     def _rows(self, k: int, sats: np.ndarray, ref: int, r_a: np.ndarray, Hp: np.ndarray):
         """(z, H, R, kinds) of the between-satellite differences against ``sats[ref]``."""
-        r_clone = self.states.x[CLONE]
-        dy, e_now, e_before, el = self._residuals(k, sats, r_a, r_clone)
+        return self._differences(sats, self._residuals(k, sats, r_a, self.states.x[CLONE]), ref, Hp)
+
+    def _differences(self, sats: np.ndarray, res: tuple, ref: int, Hp: np.ndarray):
+        """:meth:`_rows` from the satellites' :meth:`_residuals` ``res``."""
+        dy, e_now, e_before, el = res
         o = np.flatnonzero(np.arange(len(sats)) != ref)
         v = dy[o] - dy[ref]
         de_now, de_before = e_now[o] - e_now[ref], e_before[o] - e_before[ref]
@@ -135,16 +138,16 @@ class TdcpCarrier:
         def model(nav, omega_b, clock, sens=None, f_b=None):
             ctx.clear()
             sats = self._pairs(k)
-            r_a, Hp = antenna_position(nav, omega_b, self.lever, sens, f_b, self.layout)
-            if len(sats):
-                el = ddm.zero_diff(self.rov.sat_r[k, sats], self.rov.cdt[k, sats], self.omega[sats], r_a,
-                                   self.rov.psr[k, sats, :1], self.rov.phase[k, sats, :1], self.lam[sats, None]).el
-                sats = sats[el >= self.s.mask_rad]
             if len(sats) < 2:
                 return None
-            order = np.argsort(-el[el >= self.s.mask_rad]) if len(sats) else sats
-            for ref in order[:3]:  # the highest first; another when the INS says the reference slipped
-                z, H, R, kinds = self._rows(k, sats, int(ref), r_a, Hp)
+            r_a, Hp = antenna_position(nav, omega_b, self.lever, sens, f_b, self.layout)
+            res = self._residuals(k, sats, r_a, self.states.x[CLONE])
+            up = res[3] >= self.s.mask_rad
+            sats, res = sats[up], tuple(x[up] for x in res)
+            if len(sats) < 2:
+                return None
+            for ref in np.argsort(-res[3])[:3]:  # the highest first; another when the INS says the reference slipped
+                z, H, R, kinds = self._differences(sats, res, int(ref), Hp)
                 bad = self._jumped(z, H, R)
                 if len(bad) <= len(z) // 2:
                     break
@@ -154,10 +157,10 @@ class TdcpCarrier:
             if len(bad):
                 self.log.count("ins", len(bad))
                 keep = np.setdiff1d(np.arange(len(sats)), np.flatnonzero(np.arange(len(sats)) != ref)[bad])
-                sats, ref = sats[keep], int(np.flatnonzero(keep == ref)[0])
+                sats, res, ref = sats[keep], tuple(x[keep] for x in res), int(np.flatnonzero(keep == ref)[0])
                 if len(sats) < 2:
                     return None
-                z, H, R, kinds = self._rows(k, sats, ref, r_a, Hp)
+                z, H, R, kinds = self._differences(sats, res, ref, Hp)
             ctx.update(sats=sats, ref=ref)
             return z, H, R, kinds
 
