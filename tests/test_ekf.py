@@ -14,7 +14,7 @@ from conftest import ROOT, shared_file
 
 from insgnss_cli.config import load_config
 from insgnss_cli.errors import InputError
-from insgnss_cli.estimation.ekf import feedback
+from insgnss_cli.estimation.ekf import Innovation, apply_update, feedback
 from insgnss_cli.estimation.kernels import _compensate
 from insgnss_cli.estimation.measurements.lc import LcMeasurement, lc_epochs, lc_model, lc_prediction
 from insgnss_cli.estimation.measurements.nhc import nhc_model
@@ -131,6 +131,41 @@ def test_nhc_H_matches_finite_differences():
         est, _ = _perturb(nav, dx, L)
         z1 = nhc_model(est, L, 0.1, 1.0)[0]
         np.testing.assert_allclose(z1 - z0, H @ dx, atol=1e-3 * eps * 12)
+
+
+@pytest.mark.parametrize("consider", [False, True])
+def test_update_equals_the_textbook_joseph_and_ukf_forms(consider):
+    """The compiled update (products of the rank-m K H first) against the explicit formulas:
+    Joseph (I − KH) P (I − KH)ᵀ + K R Kᵀ with K = P Hᵀ S⁻¹, and the UKF's P + K Pxzᵀ + Pxz Kᵀ + K S Kᵀ
+    with K = −Pxz S⁻¹; consider states' gain rows zeroed (Schmidt–Kalman)."""
+    rng = np.random.default_rng(3)
+    n, m = 27, 6
+    A = rng.normal(size=(n, n))
+    P0 = A @ A.T + n * np.eye(n)
+    H = np.zeros((m, n))
+    H[:, :9], H[:, 12:15] = rng.normal(size=(m, 9)), rng.normal(size=(m, 3))
+    R, z = np.diag(rng.uniform(0.5, 2.0, m)), rng.normal(size=m)
+    mask = np.zeros(n, bool)
+    mask[21:] = consider
+    S = H @ P0 @ H.T + R
+    K = P0 @ H.T @ np.linalg.inv(S)
+    K[mask] = 0.0
+    I_KH = np.eye(n) - K @ H
+    P = P0.copy()
+    res = apply_update(P, Innovation.linear(P, z, H, R, ["pos"] * m), None, mask)
+    assert res.accepted and np.isclose(res.nis, z @ np.linalg.solve(S, z), rtol=1e-12)
+    np.testing.assert_allclose(res.dx, K @ z, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(P, I_KH @ P0 @ I_KH.T + K @ R @ K.T, rtol=1e-11, atol=1e-12)
+    assert np.array_equal(P, P.T)
+    Pxz = -P0 @ H.T  # the UKF form with the linear model's cross-covariance
+    P = P0.copy()
+    res = apply_update(P, Innovation(z, S, R, ["pos"] * m, Pxz=Pxz), None, mask)
+    K = -Pxz @ np.linalg.inv(S)
+    K[mask] = 0.0
+    np.testing.assert_allclose(P, P0 + K @ Pxz.T + Pxz @ K.T + K @ S @ K.T, rtol=1e-11, atol=1e-12)
+    np.testing.assert_allclose(res.dx, K @ z, rtol=1e-11, atol=1e-13)
+    gated = apply_update(P0.copy(), Innovation.linear(P0, z, H, R, ["pos"] * m), 0.5 * res.nis)
+    assert not gated.accepted and not gated.dx.any()
 
 
 def test_epochs_that_share_a_time_are_all_processed(tmp_path):

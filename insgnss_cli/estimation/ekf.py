@@ -104,9 +104,9 @@ def _solve_lower(L: np.ndarray, B: np.ndarray, transposed: bool = False) -> np.n
 
 
 @njit(cache=True)
-def _cholesky_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
-    """(A⁻¹ B, True) by the Cholesky factor of a symmetric positive-definite A (m, m), or
-    (B, False) when a pivot is not positive (A not numerically positive definite)."""
+def _cholesky(A: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(L, True) with L Lᵀ = A, L lower with a positive diagonal, for a symmetric positive-definite
+    A (m, m); (partial L, False) when a pivot is not positive (A not numerically positive definite)."""
     m = A.shape[0]
     L = np.zeros((m, m))
     for j in range(m):
@@ -114,13 +114,23 @@ def _cholesky_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
         for k in range(j):
             d -= L[j, k] * L[j, k]
         if not d > 0.0:
-            return B, False
+            return L, False
         L[j, j] = math.sqrt(d)
         for i in range(j + 1, m):
             v = A[i, j]
             for k in range(j):
                 v -= L[i, k] * L[j, k]
             L[i, j] = v / L[j, j]
+    return L, True
+
+
+@njit(cache=True)
+def _cholesky_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(A⁻¹ B, True) by the Cholesky factor of a symmetric positive-definite A (m, m), or
+    (B, False) when a pivot is not positive (A not numerically positive definite)."""
+    L, ok = _cholesky(A)
+    if not ok:
+        return B, False
     return _solve_lower(L, _solve_lower(L, B), True), True
 
 
@@ -173,35 +183,35 @@ def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,
                  consider: np.ndarray | None = None) -> UpdateResult:
     """Kalman update (eqs 3.10–3.12; UKF eqs 3.37–3.40): gate on zᵀS⁻¹z, then P in place.
 
-    EKF: K = P Hᵀ S⁻¹ and P in Joseph form. UKF: K = −Pxz S⁻¹ and, with H P = −Pxzᵀ,
-    P + K Pxzᵀ + Pxz Kᵀ + K S Kᵀ (= P − K S Kᵀ for this K). ``consider`` (bool mask, n) marks
-    consider states (Schmidt–Kalman): their gain rows are set to zero; both P forms hold for any gain.
+    With G = H P (EKF) or −Pxzᵀ (UKF) the gain is K = Gᵀ S⁻¹ in both, and one Cholesky factor L
+    of S gives the NIS |L⁻¹z|² and Kᵀ = L⁻ᵀ L⁻¹ G. With B = P − K G = (I − KH) P:
+
+    * EKF: Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ = B − (B Hᵀ − K R) Kᵀ, the same congruence
+      with the products of the rank-m K H taken first: O(n²m), not O(n³);
+    * UKF: P + K Pxzᵀ + Pxz Kᵀ + K S Kᵀ = B − (Gᵀ − K S) Kᵀ (= P − K S Kᵀ for this K).
+
+    The result, symmetric in exact arithmetic, is symmetrized. ``consider``
+    (bool mask, n) marks consider states (Schmidt–Kalman): their gain rows are set to zero; both
+    forms hold for any gain.
     """
     S = inn.S
-    try:
-        L = np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
+    L, ok = _cholesky(np.ascontiguousarray(S, dtype=np.float64))
+    if not ok:
         return UpdateResult(np.zeros(P.shape[0]), False, float("inf"), S)
-    # one solve with L for the NIS and the gain: L⁻¹ [z | H P] (EKF) or L⁻¹ [z | Pxzᵀ] (UKF)
-    W = _solve_lower(L, np.column_stack((inn.z, inn.H @ P if inn.H is not None else inn.Pxz.T)))
+    G = inn.H @ P if inn.H is not None else -inn.Pxz.T
+    W = _solve_lower(L, np.column_stack((inn.z, G)))  # L⁻¹ [z | G]: the NIS and the gain from one solve
     w = W[:, 0]
     nis = float(w @ w)
     if gate is not None and nis > gate:
         return UpdateResult(np.zeros(P.shape[0]), False, nis, S)
-    if inn.H is not None:
-        K = _solve_lower(L, W[:, 1:], transposed=True).T  # K = P Hᵀ S⁻¹
-        if consider is not None:
-            K[consider] = 0.0
-        A = np.eye(P.shape[0]) - K @ inn.H
-        P[:, :] = A @ P @ A.T + K @ inn.R @ K.T  # Joseph form (valid for any K)
-    else:
-        K = -_solve_lower(L, W[:, 1:], transposed=True).T  # K = −Pxz S⁻¹
-        if consider is not None:
-            K[consider] = 0.0
-        KP = K @ inn.Pxz.T  # = −K S Kᵀ for the unmodified gain: P − K S Kᵀ
-        P[:, :] = P + KP + KP.T + K @ S @ K.T
+    Kt = _solve_lower(L, W[:, 1:], transposed=True)  # Kᵀ = S⁻¹ G (m, n)
+    if consider is not None:
+        Kt[:, consider] = 0.0
+    B = P - Kt.T @ G
+    C = B @ inn.H.T - Kt.T @ inn.R if inn.H is not None else G.T - Kt.T @ S
+    P[:, :] = B - C @ Kt
     P[:, :] = 0.5 * (P + P.T)
-    return UpdateResult(K @ inn.z, True, nis, S)
+    return UpdateResult(Kt.T @ inn.z, True, nis, S)
 
 
 def kalman_update(P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float | None) -> UpdateResult:

@@ -75,6 +75,7 @@ truth and the feedback subtracts (p̂ ← p̂ − δp).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -111,7 +112,12 @@ class StateLayout:
         return self.blocks[name].start if name in self.blocks else -1
 
     def offsets(self) -> np.ndarray:
-        """Offsets of every known block in the order of :data:`BLOCK_NAMES` (−1 = absent)."""
+        """Offsets of every known block in the order of :data:`BLOCK_NAMES` (−1 = absent); one array
+        per layout (every feedback takes it: do not modify)."""
+        return self._offsets
+
+    @cached_property
+    def _offsets(self) -> np.ndarray:
         return np.array([self.offset(b) for b in BLOCK_NAMES], dtype=np.int64)
 
     def estimated(self, name: str) -> bool:

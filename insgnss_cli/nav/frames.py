@@ -45,6 +45,9 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def skew(v: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix (..., 3, 3) with ``skew(v) @ u == cross(v, u)``."""
     v = np.asarray(v, dtype=float)
+    if v.ndim == 1:  # one vector (the measurement models, once per epoch): built at once
+        x, y, z = v.tolist()
+        return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
     out = np.zeros(v.shape[:-1] + (3, 3))
     out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
     out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
