@@ -35,38 +35,39 @@ ROWS_PER_BLOCK = 8  # sigma points a thread mechanizes side by side (propagate_p
 
 
 @njit(cache=True)
-def _compensate_into(dth: np.ndarray, dv: np.ndarray, share: float, dt: float, sens: np.ndarray,
+def _compensate_into(dtheta: np.ndarray, dvel: np.ndarray, k: int, share: float, dt: float, sens: np.ndarray,
                      out: np.ndarray) -> None:
-    """``share`` of the measured increments → compensated, into ``out`` = (dθ, dv) (6):
+    """``share`` of the measured increments of sample ``k`` → compensated, into ``out`` = (dθ, dv) (6):
     (x̃ − (b + b_ton)Δt) / (1 + s) per axis, then, with the long sensor vector, the misalignment
-    removed to first order: x ← x − M̂ x (x̃ = (I + M) x)."""
+    removed to first order: x ← x − M̂ x (x̃ = (I + M) x). Indexed, not sliced (see
+    :func:`strapdown_into` on array views in the hot loop)."""
     for i in range(3):
-        out[3 + i] = (dv[i] * share - (sens[i] + sens[6 + i]) * dt) / (1.0 + sens[12 + i])
-        out[i] = (dth[i] * share - (sens[3 + i] + sens[9 + i]) * dt) / (1.0 + sens[15 + i])
+        out[3 + i] = (dvel[k, i] * share - (sens[i] + sens[6 + i]) * dt) / (1.0 + sens[12 + i])
+        out[i] = (dtheta[k, i] * share - (sens[3 + i] + sens[9 + i]) * dt) / (1.0 + sens[15 + i])
     if sens.shape[0] > 18:
         dth_m, dv_m = (out[0], out[1], out[2]), (out[3], out[4], out[5])  # x before the correction
-        for k in range(6):
-            i, j = MIS_ROW[k], MIS_COL[k]
-            out[3 + i] -= sens[18 + k] * dv_m[j]
-            out[i] -= sens[24 + k] * dth_m[j]
+        for m in range(6):
+            i, j = MIS_ROW[m], MIS_COL[m]
+            out[3 + i] -= sens[18 + m] * dv_m[j]
+            out[i] -= sens[24 + m] * dth_m[j]
 
 
 @njit(cache=True)
 def _compensate(dth: np.ndarray, dv: np.ndarray, dt: float, sens: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_compensate_into` of a whole sample, as new arrays (dθ, dv)."""
+    """:func:`_compensate_into` of one whole sample (dθ, dv of shape (3,)), as new arrays (dθ, dv)."""
     out = np.empty(6)
-    _compensate_into(dth, dv, 1.0, dt, sens, out)
+    _compensate_into(dth.reshape(1, 3), dv.reshape(1, 3), 0, 1.0, dt, sens, out)
     return out[0:3], out[3:6]
 
 
 @njit(cache=True)
-def _advance(dtheta_k: np.ndarray, dvel_k: np.ndarray, share: float, step: float, nav: np.ndarray,
+def _advance(dtheta: np.ndarray, dvel: np.ndarray, k: int, share: float, step: float, nav: np.ndarray,
              prev: np.ndarray, sens: np.ndarray, work: np.ndarray) -> None:
-    """Mechanize over ``share`` of one sample (``step`` seconds): compensate (into the scratch
+    """Mechanize over ``share`` of sample ``k`` (``step`` seconds): compensate (into the scratch
     ``work``, 6), strapdown, keep the compensated increments in ``prev`` for the next step's
     coning/sculling."""
-    _compensate_into(dtheta_k, dvel_k, share, step, sens, work)
-    strapdown_into(nav[0:3], nav[3:6], nav[6:10], prev[0:3], prev[3:6], work[0:3], work[3:6], step, nav)
+    _compensate_into(dtheta, dvel, k, share, step, sens, work)
+    strapdown_into(nav, prev, work, step, nav)
     for i in range(6):
         prev[i] = work[i]
 
@@ -85,7 +86,7 @@ def _propagate_rows(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_from:
         if t_to > t_cur:
             share, step = (t_to - t_cur) / (t[k] - t[k - 1]), t_to - t_cur
             for j in range(j0, j1):
-                _advance(dtheta[k], dvel[k], share, step, navs[j], prevs[j], senss[j], work)
+                _advance(dtheta, dvel, k, share, step, navs[j], prevs[j], senss[j], work)
             t_cur = t_to
         if t_to < t[k]:
             break
@@ -211,9 +212,9 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
             t_to = t_stop
         step = t_to - t_from
         if step > 0.0:
-            _advance(dtheta[k], dvel[k], step / dt_k, step, nav, prev, sens, work)
-            acc[0:3] += prev[0:3]
-            acc[3:6] += prev[3:6]
+            _advance(dtheta, dvel, k, step / dt_k, step, nav, prev, sens, work)
+            for i in range(6):
+                acc[i] += prev[i]
             cur[C_COV_DT] += step
             cur[C_T] = t_to
         if partial:

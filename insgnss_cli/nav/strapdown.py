@@ -89,28 +89,33 @@ def strapdown_step(
     dt: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One mechanization step; returns the new ``(r_e, v_e, q_b_e)`` (see module docstring)."""
-    nav = np.empty(10)
-    strapdown_into(r_e, v_e, q_b_e, dtheta_p, dvel_p, dtheta, dvel, dt, nav)
+    nav, inc_p, inc = np.empty(10), np.empty(6), np.empty(6)
+    nav[0:3], nav[3:6], nav[6:10] = r_e, v_e, q_b_e
+    inc_p[0:3], inc_p[3:6], inc[0:3], inc[3:6] = dtheta_p, dvel_p, dtheta, dvel
+    strapdown_into(nav, inc_p, inc, dt, nav)
     return nav[0:3], nav[3:6], nav[6:10]
 
 
 @njit(cache=True)
-def strapdown_into(r_e, v_e, q_b_e, dtheta_p, dvel_p, dtheta, dvel, dt: float, out: np.ndarray) -> None:
-    """:func:`strapdown_step` written out in scalars, the result into ``out`` = (r_e, v_e, q_b_e).
+def strapdown_into(nav: np.ndarray, inc_p: np.ndarray, inc: np.ndarray, dt: float, out: np.ndarray) -> None:
+    """:func:`strapdown_step` written out in scalars on packed arrays: ``nav`` = (r_e, v_e, q_b_e)
+    (10), the previous and this sample's increments ``inc_p``, ``inc`` = (dθ, dv) (6 each); the
+    result into ``out`` (10), which may be ``nav`` itself.
 
-    The same equations term by term (eqs. 2.26–2.37; the hot loops call this one, free of
-    temporary arrays); ``out`` may be the packed input state itself.
+    The same equations term by term (eqs. 2.26–2.37). The hot loops call this one: no temporary
+    arrays and no array views (each view costs numba a reference count, about as much as the
+    arithmetic of a step).
     """
     w = OMEGA_IE * dt  # zeta = (0, 0, w), eq. 2.26 as an e-frame rotation
     # coning (eqs. 2.27-2.31): phi = dθ + dθ_p × dθ / 12, q_body = q(phi)
-    px = dtheta[0] + (dtheta_p[1] * dtheta[2] - dtheta_p[2] * dtheta[1]) / 12.0
-    py = dtheta[1] + (dtheta_p[2] * dtheta[0] - dtheta_p[0] * dtheta[2]) / 12.0
-    pz = dtheta[2] + (dtheta_p[0] * dtheta[1] - dtheta_p[1] * dtheta[0]) / 12.0
+    px = inc[0] + (inc_p[1] * inc[2] - inc_p[2] * inc[1]) / 12.0
+    py = inc[1] + (inc_p[2] * inc[0] - inc_p[0] * inc[2]) / 12.0
+    pz = inc[2] + (inc_p[0] * inc[1] - inc_p[1] * inc[0]) / 12.0
     ang = np.sqrt(px * px + py * py + pz * pz)
     c_half, sinc_half = _cos_sinc(0.5 * ang)  # q(phi) = (cos(|phi|/2), sin(|phi|/2) phi / |phi|)
     k = 0.5 * sinc_half
     bw, bx, by, bz = c_half, k * px, k * py, k * pz
-    qw, qx, qy, qz = q_b_e[0], q_b_e[1], q_b_e[2], q_b_e[3]
+    qw, qx, qy, qz = nav[6], nav[7], nav[8], nav[9]
     tw = qw * bw - qx * bx - qy * by - qz * bz  # q_b_e ⊗ q_body
     tx = qw * bx + qx * bw + qy * bz - qz * by
     ty = qw * by - qx * bz + qy * bw + qz * bx
@@ -119,12 +124,12 @@ def strapdown_into(r_e, v_e, q_b_e, dtheta_p, dvel_p, dtheta, dvel, dt: float, o
     zw, zz = c_half, -w * 0.5 * sinc_half  # q(−zeta)
     nw, nx, ny, nz = zw * tw - zz * tz, zw * tx - zz * ty, zw * ty + zz * tx, zw * tz + zz * tw
     # sculling (eq. 2.35): s = dv + dθ × dv / 2 + (dθ_p × dv + dv_p × dθ) / 12, in the start body frame
-    sx = dvel[0] + 0.5 * (dtheta[1] * dvel[2] - dtheta[2] * dvel[1]) + (
-        dtheta_p[1] * dvel[2] - dtheta_p[2] * dvel[1] + dvel_p[1] * dtheta[2] - dvel_p[2] * dtheta[1]) / 12.0
-    sy = dvel[1] + 0.5 * (dtheta[2] * dvel[0] - dtheta[0] * dvel[2]) + (
-        dtheta_p[2] * dvel[0] - dtheta_p[0] * dvel[2] + dvel_p[2] * dtheta[0] - dvel_p[0] * dtheta[2]) / 12.0
-    sz = dvel[2] + 0.5 * (dtheta[0] * dvel[1] - dtheta[1] * dvel[0]) + (
-        dtheta_p[0] * dvel[1] - dtheta_p[1] * dvel[0] + dvel_p[0] * dtheta[1] - dvel_p[1] * dtheta[0]) / 12.0
+    sx = inc[3] + 0.5 * (inc[1] * inc[5] - inc[2] * inc[4]) + (
+        inc_p[1] * inc[5] - inc_p[2] * inc[4] + inc_p[4] * inc[2] - inc_p[5] * inc[1]) / 12.0
+    sy = inc[4] + 0.5 * (inc[2] * inc[3] - inc[0] * inc[5]) + (
+        inc_p[2] * inc[3] - inc_p[0] * inc[5] + inc_p[5] * inc[0] - inc_p[3] * inc[2]) / 12.0
+    sz = inc[5] + 0.5 * (inc[0] * inc[4] - inc[1] * inc[3]) + (
+        inc_p[0] * inc[4] - inc_p[1] * inc[3] + inc_p[3] * inc[1] - inc_p[4] * inc[0]) / 12.0
     # rotate with q_b_e: t = 2 u × s, v' = s + qw t + u × t
     t1, t2, t3 = 2.0 * (qy * sz - qz * sy), 2.0 * (qz * sx - qx * sz), 2.0 * (qx * sy - qy * sx)
     ex = sx + qw * t1 + (qy * t3 - qz * t2)
@@ -132,17 +137,17 @@ def strapdown_into(r_e, v_e, q_b_e, dtheta_p, dvel_p, dtheta, dvel, dt: float, o
     ez = sz + qw * t3 + (qx * t2 - qy * t1)
     fx, fy, fz = ex + 0.5 * w * ey, ey - 0.5 * w * ex, ez  # − zeta × dv / 2 (eq. 2.35)
     # gravity at the mid-interval position (eq. 2.34)
-    gx, gy, gz = gravity_ecef_xyz(r_e[0] + 0.5 * dt * v_e[0], r_e[1] + 0.5 * dt * v_e[1], r_e[2] + 0.5 * dt * v_e[2])
+    gx, gy, gz = gravity_ecef_xyz(nav[0] + 0.5 * dt * nav[3], nav[1] + 0.5 * dt * nav[4], nav[2] + 0.5 * dt * nav[5])
     # rhs = v − zeta × v + dv_f + g dt (eqs. 2.33, 2.34, 2.36, trapezoidal Coriolis); (I + [zeta×]) v+ = rhs
-    yx = v_e[0] + w * v_e[1] + fx + gx * dt
-    yy = v_e[1] - w * v_e[0] + fy + gy * dt
-    yz = v_e[2] + fz + gz * dt
+    yx = nav[3] + w * nav[4] + fx + gx * dt
+    yy = nav[4] - w * nav[3] + fy + gy * dt
+    yz = nav[5] + fz + gz * dt
     d = 1.0 + w * w
     vx, vy, vz = (yx + w * yy) / d, (yy - w * yx) / d, yz  # (y − a × y + (a·y) a) / (1 + |a|²)
     norm = np.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-    rx = r_e[0] + 0.5 * dt * (v_e[0] + vx)  # eq. 2.37
-    ry = r_e[1] + 0.5 * dt * (v_e[1] + vy)
-    rz = r_e[2] + 0.5 * dt * (v_e[2] + vz)
+    rx = nav[0] + 0.5 * dt * (nav[3] + vx)  # eq. 2.37
+    ry = nav[1] + 0.5 * dt * (nav[4] + vy)
+    rz = nav[2] + 0.5 * dt * (nav[5] + vz)
     out[0], out[1], out[2], out[3], out[4], out[5] = rx, ry, rz, vx, vy, vz
     out[6], out[7], out[8], out[9] = nw / norm, nx / norm, ny / norm, nz / norm
 
