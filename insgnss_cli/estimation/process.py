@@ -128,10 +128,10 @@ def _gravity_body(C_b_e: np.ndarray, r_e: np.ndarray) -> tuple[float, float, flo
 @njit(cache=True)
 def error_dynamics(F: np.ndarray, Qc: np.ndarray, off: np.ndarray, r_e: np.ndarray, C_b_e: np.ndarray,
                    f_b: np.ndarray, w_b: np.ndarray, p: np.ndarray) -> None:
-    """Fill F and Q_c = G Q Gᵀ (n×n, zeroed here) for the state at (r_e, C_b_e) with specific force
-    f_b and angular rate w_b (body frame, compensated)."""
-    F[:, :] = 0.0
-    Qc[:, :] = 0.0
+    """Fill F and Q_c = G Q Gᵀ (n×n) for the state at (r_e, C_b_e) with specific force f_b and
+    angular rate w_b (body frame, compensated). Every entry is assigned, none accumulated, and
+    which entries are written depends on the layout (``off``) alone: the caller zeroes F and Q_c
+    once, and the entries never written stay zero (the covariance step runs every 20 ms)."""
     ip, iv, ia = off[I_POS], off[I_VEL], off[I_ATT]
     r = np.sqrt(r_e[0] ** 2 + r_e[1] ** 2 + r_e[2] ** 2)
     k = GM / r**3
