@@ -7,9 +7,11 @@ The loop itself is Python over measurement epochs (1–10 Hz); everything at the
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numba
 import numpy as np
@@ -370,36 +372,47 @@ def satellites_per_row(t_rows: np.ndarray, sat_t: np.ndarray, sat_n: np.ndarray)
     return np.where(recent, held, 0)
 
 
-def _record(rec: dict, t: float, inn: Innovation, accepted: bool, nav: np.ndarray) -> None:
-    """Keep the innovations; position/velocity triplets are stored in local ENU for reading."""
-    S, z, kinds = inn.S, inn.z, inn.kinds
-    n = len(kinds)
-    v, var = np.array(z, dtype=float), np.diag(S).copy()  # rows as they are, triplets rotated below
+@lru_cache(maxsize=1024)
+def _record_layout(kinds: tuple[str, ...]) -> tuple[list[str], list[int], tuple[int, ...]]:
+    """Names and PRNs of an innovation's rows, and where its position/velocity triplets start
+    (they are stored in local ENU): the same few layouts come back epoch after epoch."""
     names: list[str] = []
     prns: list[int] = []
-    C = None  # ECEF -> ENU at the state's position, built at the first triplet
-    i = 0
+    triplets: list[int] = []
+    i, n = 0, len(kinds)
     while i < n:
         kind = kinds[i]
         if kind in ("pos", "vel") and i + 2 < n and kinds[i + 2] == kind:
-            if C is None:
-                lat, lon, _ = ecef_to_geodetic(nav[None, 0:3])
-                C = C_e_l(lat[0], lon[0])
-            v[i : i + 3] = C @ z[i : i + 3]
-            var[i : i + 3] = np.diag(C @ S[i : i + 3, i : i + 3] @ C.T)
             names += [f"{kind}_{a}" for a in "enu"]
             prns += [-1, -1, -1]
+            triplets.append(i)
             i += 3
         else:
             name, _, prn = kind.partition(":")
             names.append(name)
             prns.append(int(prn) if prn else -1)
             i += 1
-    sig = np.sqrt(var)
+    return names, prns, tuple(triplets)
+
+
+def _record(rec: dict, t: float, inn: Innovation, accepted: bool, nav: np.ndarray) -> None:
+    """Keep the innovations; position/velocity triplets are stored in local ENU for reading."""
+    S, z = inn.S, inn.z
+    names, prns, triplets = _record_layout(tuple(inn.kinds))
+    n = len(names)
+    v, var = np.array(z, dtype=float), S.diagonal().copy()  # rows as they are, triplets rotated below
+    if triplets:  # ECEF -> ENU at the state's position
+        lat, lon, _ = ecef_to_geodetic(nav[0:3])
+        C = C_e_l(float(lat), float(lon))
+        for i in triplets:
+            rows = slice(i, i + 3)
+            v[rows] = C @ z[rows]
+            var[rows] = np.einsum("ij,ij->i", C @ S[rows, rows], C)  # diag(C S Cᵀ)
+    values, sigmas = v.tolist(), np.sqrt(var).tolist()
     rec["t"] += [t] * n
     rec["kind"] += names
     rec["prn"] += prns
-    rec["value"] += v.tolist()
-    rec["sigma"] += sig.tolist()
-    rec["normalized"] += np.divide(v, sig, out=np.full(n, np.nan), where=sig > 0).tolist()
+    rec["value"] += values
+    rec["sigma"] += sigmas
+    rec["normalized"] += [a / b if b > 0 else math.nan for a, b in zip(values, sigmas, strict=True)]
     rec["accepted"] += [accepted] * n

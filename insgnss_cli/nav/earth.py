@@ -143,10 +143,9 @@ def C_e_l(lat: np.ndarray | float, lon: np.ndarray | float) -> np.ndarray:
     """Rotation ECEF -> local level ENU, (..., 3, 3); rows are the E, N, U axes in ECEF (eq. 2.18)."""
     if isinstance(lat, float) and isinstance(lon, float):  # one position (per-epoch calls): scalar math
         sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
-        shape: tuple[int, ...] = ()
-    else:
-        sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-        shape = np.broadcast_shapes(np.shape(sl), np.shape(so))
+        return np.array(((-so, co, 0.0), (-sl * co, -sl * so, cl), (cl * co, cl * so, sl)))
+    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    shape = np.broadcast_shapes(np.shape(sl), np.shape(so))
     C = np.empty(shape + (3, 3), dtype=np.result_type(sl, so))
     C[..., 0, 0], C[..., 0, 1], C[..., 0, 2] = -so, co, 0.0
     C[..., 1, 0], C[..., 1, 1], C[..., 1, 2] = -sl * co, -sl * so, cl
