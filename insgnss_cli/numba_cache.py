@@ -98,3 +98,21 @@ def preload_blas() -> bool:
         return True
     except (ImportError, OSError):
         return False
+
+
+def start_numba() -> None:
+    """numba's one-time set-up, before the first compiled call and with the collector paused
+    (startup.py): the BLAS check (:func:`preload_blas`), then its type and implementation
+    registries, which the first compiled call would otherwise build (about 0.25 s, and two full
+    collections over the objects it makes). When numba's layout differs the first call builds them."""
+    from insgnss_cli.startup import quiet_gc
+
+    with quiet_gc():
+        preload_blas()
+        try:
+            from numba.core.registry import cpu_target
+
+            cpu_target.target_context.refresh()
+        except (ImportError, AttributeError):  # another numba layout: the first compiled call does it
+            pass
+

@@ -27,7 +27,10 @@ def process(
     """Run one filter on a trial: solution.h5, report.json, report.md and plots/ in output.dir."""
     import yaml
 
-    from insgnss_cli.config import Config
+    from insgnss_cli.startup import quiet_gc
+
+    with quiet_gc():  # the config's models and numba (imported with it) live to the end (startup.py)
+        from insgnss_cli.config import Config
 
     if print_schema:
         typer.echo(json.dumps(Config.model_json_schema(), indent=2))
@@ -50,9 +53,10 @@ def process(
 
     check_output_dir(cfg.output.dir)
     check_replaceable(cfg.output.dir)  # before the run, not after it: another command's results stay
-    from insgnss_cli.evaluate.report import rich_table, smoothed_view, timing_sentence
-    from insgnss_cli.pipeline import run
-    from insgnss_cli.progress import announce_compilation, process_progress
+    with quiet_gc():
+        from insgnss_cli.evaluate.report import rich_table, smoothed_view, timing_sentence
+        from insgnss_cli.pipeline import run
+        from insgnss_cli.progress import announce_compilation, process_progress
 
     announce_compilation()
     with process_progress(err_console) as progress:

@@ -15,7 +15,7 @@ from insgnss_cli.estimation.initialize import initialize, parameter_prior
 from insgnss_cli.estimation.loop import LoopSettings, run_filter
 from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.estimation.states import layout as state_layout
-from insgnss_cli.numba_cache import preload_blas
+from insgnss_cli.numba_cache import start_numba
 from insgnss_cli.output import Results
 from insgnss_cli.pipeline.carrier import carrier_rows
 from insgnss_cli.pipeline.epochs import run_epochs
@@ -41,7 +41,7 @@ def run(cfg: Config, config_text: str = "", progress: Callable[[float, float, in
 def _run(cfg: Config, config_text: str, progress: Callable[[float, float, int], None] | None,
          config_path: Path | None) -> Results:
     wall0 = time.perf_counter()
-    preload_blas()  # before the first compiled call (numba_cache.py)
+    start_numba()  # before the first compiled call (numba_cache.py)
     trial = load_trial(cfg)
     t, dth, dv, imu_info = imu_in_body(trial, cfg)
     t0 = imu_info.get("trial_t0", float(t[0]))  # the trial's first IMU sample, also with a processing window
