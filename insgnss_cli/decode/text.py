@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import io
 import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -134,15 +135,23 @@ class _Rows:
         self.buf: np.ndarray | None = None
         self.n = 0
 
-    def add(self, d: np.ndarray, estimate: int) -> None:
+    def room(self, rows: int, ncols: int, estimate: int) -> None:
+        """Make room for ``rows`` more rows of ``ncols`` columns (the table's, once it has rows)."""
         if self.buf is None:
-            self.buf = np.empty((max(estimate, len(d)), d.shape[1]))
-        elif self.n + len(d) > len(self.buf):
-            grown = np.empty((max(self.n + len(d), estimate, len(self.buf) * 5 // 4), self.buf.shape[1]))
+            self.buf = np.empty((max(estimate, rows), ncols))
+        elif self.n + rows > len(self.buf):
+            grown = np.empty((max(self.n + rows, estimate, len(self.buf) * 5 // 4), self.buf.shape[1]))
             grown[: self.n] = self.buf[: self.n]
             self.buf = grown
+
+    def add(self, d: np.ndarray, estimate: int) -> None:
+        self.room(len(d), d.shape[1], estimate)
         self.buf[self.n: self.n + len(d)] = d
         self.n += len(d)
+
+    def free(self) -> np.ndarray:
+        """The unused rows, flat (row after row): where the compiled reader writes."""
+        return self.buf.reshape(-1)[self.n * self.buf.shape[1]:]
 
     def array(self) -> np.ndarray:
         return np.zeros((0, 0)) if self.buf is None else self.buf[: self.n]
@@ -201,35 +210,50 @@ def _read_table(path: str | os.PathLike, layout_of: Callable[[list[str], list[st
         layout = layout_of(first, comments) if first else _Layout((0,))
         file_size = os.fstat(f.fileno()).st_size
         tab = _Table(where, np.zeros((0, 0)), np.zeros(0, np.int64), first, 0, 0, 0)
-        rows, numbers, ends = _Rows(), [], []
-        allowed, line0, last = layout.ncols, 1, b"\n"
+        rows, numbers, ends, slow = _Rows(), [], [], []
+        allowed, line0 = layout.ncols, 1
         translate = bytes.maketrans(layout.as_space, b" " * len(layout.as_space)) if layout.as_space else None
+        sep = _fast_sep(layout)
+
+        def estimate(n_block: int) -> int:  # rows of the whole file, from the rows per byte so far
+            return int((rows.n + n_block) / max(tab.size, 1) * file_size * 1.02) + 16
+
         for offset, piece in _blocks(f, where, first_cut):
             nul = piece.find(b"\0")
             if nul >= 0:
                 raise InputError("binary data (NUL byte), expected a text file", f"{where}@{offset + nul}")
             head = offset == 0 and first_cut > 0
-            nl = piece.count(b"\n")
-            n_lines = nl + (not piece.endswith(b"\n"))
             tab.size += len(piece)
-            if need_ends:
-                tab.lf_only += nl - piece.count(b"\r\n")
-            last = piece[-1:]
-            body, body_lines = piece, n_lines
-            if layout.partial_ends and not head and last != b"\n":  # the logger stopped mid-line
+            body, cut = piece, 0
+            if layout.partial_ends and not head and not piece.endswith(b"\n"):  # the logger stopped mid-line
                 tail = piece[piece.rfind(b"\n") + 1:].strip()
                 if tail and not tail.startswith(_COMMENT_BYTES):
-                    body, body_lines = piece[: piece.rfind(b"\n") + 1], nl
+                    body, cut = piece[: piece.rfind(b"\n") + 1], 1
                     tab.count("partial", 1)
-            d, num = _parse_block(tab, body, line0, body_lines, layout, allowed, translate, head)
-            if len(d):
-                allowed = (d.shape[1],)
-                rows.add(d, int((rows.n + len(d)) / max(tab.size, 1) * file_size * 1.02) + 16)
+
+            src = body if translate is None or head else body.translate(translate)
+            fast = None if head or sep is None or _has_comment(body) else _parse_fast(rows, src, sep, allowed,
+                                                                                      estimate)
+            if fast is not None:
+                body_lines = fast
+                allowed = (rows.buf.shape[1],)
+                num = np.arange(line0, line0 + body_lines, dtype=np.int64)
+            else:
+                body_lines = body.count(b"\n") + (not body.endswith(b"\n")) if body else 0
+                d, num = _parse_block(tab, body, src, line0, body_lines, layout, allowed, translate, head)
+                if len(d):
+                    allowed = (d.shape[1],)
+                    slow.append((rows.n, rows.n + len(d)))
+                    rows.add(d, estimate(len(d)))
+            n_lines = body_lines + cut
+            if len(num):
                 numbers.append(num)
                 if need_ends:
                     line_end = offset + np.append(np.flatnonzero(np.frombuffer(piece, np.uint8) == 10) + 1,
                                                   len(piece))
                     ends.append(line_end[num - line0])
+            if need_ends:
+                tab.lf_only += piece.count(b"\n") - piece.count(b"\r\n")
             line0 += n_lines
     tab.total = line0 - 1
     if rows.n == 0:
@@ -240,21 +264,68 @@ def _read_table(path: str | os.PathLike, layout_of: Callable[[list[str], list[st
         raise InputError("no data lines (only comments or blank lines)", where)
     tab.data, tab.numbers = rows.array(), np.concatenate(numbers)
     tab.ends = np.concatenate(ends) if need_ends else None
-    finite = np.isfinite(tab.data).all(axis=1)
-    if not finite.all():  # "nan"/"inf" tokens parse as numbers: such rows are dropped and counted
-        if not finite.any():
+    # "nan"/"inf" tokens parse as numbers in the slow path (the compiled reader bails on them):
+    # such rows are dropped and counted
+    bad = [a + np.flatnonzero(~np.isfinite(tab.data[a:b]).all(axis=1)) for a, b in slow]
+    bad = np.concatenate(bad) if bad else np.zeros(0, np.int64)
+    if len(bad):
+        if len(bad) == len(tab.data):
             raise InputError("every data line has a NaN or infinite value", where)
+        finite = np.ones(len(tab.data), bool)
+        finite[bad] = False
         tab.take(np.flatnonzero(finite), "non-finite value")
     return tab
 
 
-def _parse_block(tab: _Table, piece: bytes, line0: int, n_lines: int, layout: _Layout,
+def _has_comment(piece: bytes) -> bool:
+    return any(c in piece for c in _COMMENT_BYTES)
+
+
+def _fast_sep(layout: _Layout) -> int | None:
+    """The compiled reader's separator for a layout (-1: whitespace), or None when it is not to be
+    used: a separator it does not know, or numba not loaded (``convert`` of text stays without
+    numba: its import and the cached reader cost more memory and time than they save there)."""
+    if "numba" not in sys.modules:
+        return None
+    if layout.sep is None:
+        return -1
+    if len(layout.sep) == 1 and layout.sep not in " \t\r\n0123456789+-.eE":
+        return ord(layout.sep)
+    return None
+
+
+def _parse_fast(rows: _Rows, piece: bytes, sep: int, allowed: tuple[int, ...],
+                estimate: Callable[[int], int]) -> int | None:
+    """Read a block of plain numeric lines with the compiled reader (:mod:`.fastfloat`) straight into
+    ``rows``: its line count, or None when the reader bailed (nothing is kept then)."""
+    from insgnss_cli.decode.fastfloat import BAILED, FULL, parse_table
+
+    text, want = np.frombuffer(piece, np.uint8), np.array(allowed, np.int64)
+    if rows.buf is None:  # the first rows: the column count is not known yet
+        out = np.empty((piece.count(b"\n") + 1) * max(allowed))
+        n, ncols = parse_table(text, sep, want, out)
+        if n in (BAILED, FULL):
+            return None
+        rows.add(out[: n * ncols].reshape(n, ncols), estimate(n))
+        return n
+    ncols = rows.buf.shape[1]
+    n, _ = parse_table(text, sep, want, rows.free())
+    if n == FULL:  # the estimate was short: room for the most lines the block can hold (2 bytes a field)
+        rows.room(len(piece) // (2 * ncols) + 1, ncols, estimate(0))
+        n, _ = parse_table(text, sep, want, rows.free())
+    if n in (BAILED, FULL):  # FULL again: a line with more columns than the table's
+        return None
+    rows.n += n
+    return n
+
+
+def _parse_block(tab: _Table, piece: bytes, src: bytes, line0: int, n_lines: int, layout: _Layout,
                  allowed: tuple[int, ...], translate: bytes | None, head: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Rows and line numbers of one block: numpy's C reader when the block is plain numbers only."""
+    """Rows and line numbers of one block (``src``: its bytes with ``translate`` applied unless
+    ``head``): numpy's C reader when the block is plain numbers only, else line by line."""
     if not piece:
         return np.zeros((0, 1)), np.zeros(0, np.int64)
-    if not head and not any(c in piece for c in _COMMENT_BYTES):
-        src = piece if translate is None else piece.translate(translate)
+    if not head and not _has_comment(piece):
         try:
             d = np.loadtxt(io.BytesIO(src), dtype=np.float64, delimiter=layout.sep, comments=None, ndmin=2,
                            encoding="latin-1")
