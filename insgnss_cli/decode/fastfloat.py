@@ -158,7 +158,7 @@ def parse_table(text: np.ndarray, sep: int, allowed: np.ndarray, out: np.ndarray
                         return BAILED, line
                     i = j
                     q += -e if eneg else e
-                while w > _TWO_POW_53 and w % 10 == 0:  # trailing zeros: exact to move into q
+                while (w > _TWO_POW_53 or q < -22) and w != 0 and w % 10 == 0:  # trailing zeros: exact to move
                     w //= 10
                     q += 1
                 if w == 0:
