@@ -25,75 +25,6 @@ _SPACE, _TAB, _LF, _CR = 32, 9, 10, 13
 
 
 @njit(cache=True)
-def _field_exact(text: np.ndarray, i: int) -> tuple[bool, float, int]:
-    """The number at text[i:] as (ok, value, index after it), for the fields :func:`parse_table`
-    leaves: more than 18 digits, of which leading and trailing zeros do not count as significant
-    (ok is False where the exact fast path cannot answer, see the module docstring)."""
-    n = len(text)
-    neg = False
-    if i < n and (text[i] == 43 or text[i] == 45):  # '+' / '-'
-        neg = text[i] == 45
-        i += 1
-    w = 0  # significand without the trailing zeros
-    zeros = 0  # trailing zeros seen but not yet in w
-    frac = 0  # digits after the point
-    digits = 0
-    point = False
-    while i < n:
-        c = text[i]
-        if 48 <= c <= 57:
-            digits += 1
-            if point:
-                frac += 1
-            if c == 48:
-                if w != 0:
-                    zeros += 1
-            else:
-                while zeros > 0:
-                    w *= 10
-                    zeros -= 1
-                    if w > _TWO_POW_53:
-                        return False, 0.0, i
-                w = w * 10 + (c - 48)
-                if w > _TWO_POW_53:
-                    return False, 0.0, i
-        elif c == 46 and not point:  # '.'
-            point = True
-        else:
-            break
-        i += 1
-    if digits == 0:
-        return False, 0.0, i
-    exp = 0
-    if i < n and (text[i] == 101 or text[i] == 69):  # 'e' / 'E'
-        i += 1
-        eneg = False
-        if i < n and (text[i] == 43 or text[i] == 45):
-            eneg = text[i] == 45
-            i += 1
-        edigits = 0
-        while i < n and 48 <= text[i] <= 57:
-            if exp < 100000:
-                exp = exp * 10 + (text[i] - 48)
-            edigits += 1
-            i += 1
-        if edigits == 0:
-            return False, 0.0, i
-        if eneg:
-            exp = -exp
-    if w == 0:
-        return True, -0.0 if neg else 0.0, i
-    q = exp - frac + zeros  # value = w × 10^q
-    if 0 <= q <= 22:
-        value = float(w) * _POW10[q]
-    elif -22 <= q < 0:
-        value = float(w) / _POW10[-q]
-    else:
-        return False, 0.0, i
-    return True, -value if neg else value, i
-
-
-@njit(cache=True)
 def parse_table(text: np.ndarray, sep: int, allowed: np.ndarray, out: np.ndarray) -> tuple[int, int]:
     """Read lines of numbers (``text``: uint8 bytes) into ``out`` (flat float64, row after row).
 
@@ -103,7 +34,7 @@ def parse_table(text: np.ndarray, sep: int, allowed: np.ndarray, out: np.ndarray
     is not read (an empty text too), or (FULL, line index) when ``out`` has no room.
 
     One function with the field reader written in: a call per field (the array passed, reference
-    counted) costs more than the reading itself.
+    counted) cost more than the reading itself.
     """
     n = len(text)
     i = 0
@@ -119,12 +50,11 @@ def parse_table(text: np.ndarray, sep: int, allowed: np.ndarray, out: np.ndarray
                 break  # end of line (here only for an empty or whitespace-only line)
             if k == len(out):
                 return FULL, line
-            # --- the field: [sign] digits [. digits] [e|E [sign] digits], up to 18 digits ---
-            start = i
+            # --- the field: [sign] digits [. digits] [e|E [sign] digits] ---
             neg = text[i] == 45
             if neg or text[i] == 43:  # '-' / '+'
                 i += 1
-            w = 0  # the digits as an integer: < 10^18 < 2^63 when no more than 18 (else not used)
+            w = 0  # the digits as an integer (< 10^18 < 2^63 when no more than 18 digits)
             first = i
             point = -1
             while i < n:
@@ -137,42 +67,54 @@ def parse_table(text: np.ndarray, sep: int, allowed: np.ndarray, out: np.ndarray
                     break
                 i += 1
             nd = i - first - (point >= 0)
-            q = 0 if point < 0 else point + 1 - i  # minus the digits after the point
             if nd == 0:
                 return BAILED, line
-            ok, value = True, 0.0
-            if nd > 18:
-                ok, value, i = _field_exact(text, start)
-            else:
-                if i < n and (text[i] == 101 or text[i] == 69):  # 'e' / 'E'
+            q = 0 if point < 0 else point + 1 - i  # minus the digits after the point: value = w × 10^q
+            if nd > 18:  # (rare) again, without leading zeros and with the trailing zeros moved into q
+                w, zeros = 0, 0
+                for j in range(first, i):
+                    c = text[j]
+                    if c == 48:
+                        if w != 0:  # (leading zeros are nothing)
+                            zeros += 1
+                    elif c != 46:
+                        while zeros > 0 and w <= _TWO_POW_53:
+                            w *= 10
+                            zeros -= 1
+                        if w > _TWO_POW_53:
+                            return BAILED, line
+                        w = w * 10 + (np.int64(c) - 48)
+                q += zeros
+            if i < n and (text[i] == 101 or text[i] == 69):  # 'e' / 'E'
+                i += 1
+                eneg = i < n and text[i] == 45
+                if i < n and (eneg or text[i] == 43):
                     i += 1
-                    eneg = i < n and text[i] == 45
-                    if i < n and (eneg or text[i] == 43):
-                        i += 1
-                    e, j = 0, i
-                    while j < n and 48 <= text[j] <= 57:
-                        if e < 100000:  # bounded: far out of range already (or 0 × 10^that)
-                            e = e * 10 + (np.int64(text[j]) - 48)
-                        j += 1
-                    if j == i:
-                        return BAILED, line
-                    i = j
-                    q += -e if eneg else e
-                while (w > _TWO_POW_53 or q < -22) and w != 0 and w % 10 == 0:  # trailing zeros: exact to move
-                    w //= 10
-                    q += 1
-                if w == 0:
-                    value = 0.0
-                elif w > _TWO_POW_53:
-                    ok = False
-                elif 0 <= q <= 22:
-                    value = float(w) * _POW10[q]  # Clinger's fast path: one correctly rounded operation
-                elif -22 <= q < 0:
-                    value = float(w) / _POW10[-q]
-                else:
-                    ok = False
-                if neg:
-                    value = -value
+                e, j = 0, i
+                while j < n and 48 <= text[j] <= 57:
+                    if e < 100000:  # bounded: far out of range already (or 0 × 10^that)
+                        e = e * 10 + (np.int64(text[j]) - 48)
+                    j += 1
+                if j == i:
+                    return BAILED, line
+                i = j
+                q += -e if eneg else e
+            while (w > _TWO_POW_53 or q < -22) and w != 0 and w % 10 == 0:  # trailing zeros: exact to move
+                w //= 10
+                q += 1
+            ok, value = True, 0.0
+            if w == 0:
+                value = 0.0
+            elif w > _TWO_POW_53:
+                ok = False
+            elif 0 <= q <= 22:
+                value = float(w) * _POW10[q]  # Clinger's fast path: one correctly rounded operation
+            elif -22 <= q < 0:
+                value = float(w) / _POW10[-q]
+            else:
+                ok = False
+            if neg:
+                value = -value
             if not ok:
                 return BAILED, line
             out[k] = value

@@ -47,13 +47,17 @@ REFERENCE_FORMATS = ("kf-gins-nav", "rtklib-pos")
 # ---------------------------------------------------------------------------------------------
 # Reading numeric tables, in blocks of a few MB split at line ends
 #
-# Each block goes straight to numpy's C reader (np.loadtxt on the block's bytes: no Python string
-# per line; 130-220 MB/s on one core, where splitting, stripping and listing the whole file's
-# lines first ran at ~95 MB/s and held ~5× the file size) when it has no comment character; the
-# row count must then equal the block's line count (no blank line skipped) and the column count
-# the table's. A block with comments, blank lines or a line the C reader refuses is read line by
-# line: the same counts, line numbers and one-line errors as a whole-file read. Memory: the float
-# table (filled in place, sized from the file size) plus one block.
+# A block of plain numeric lines is read by the compiled reader (decode/fastfloat.py: exact,
+# bit-identical to np.loadtxt, ~0.9 GB/s) straight into the float table, when numba is loaded
+# already (``process``: its filter kernels; ``convert`` of text stays without numba: with it, the
+# 88 MB KF-GINS IMU text took 290 MB instead of 163 MB and 1.3 s instead of 1.0 s). Else, or when
+# that reader bails, the block goes to numpy's C reader (np.loadtxt on the block's bytes: no Python
+# string per line; 130-220 MB/s on one core, where splitting, stripping and listing the whole
+# file's lines first ran at ~95 MB/s and held ~5× the file size) when it has no comment character;
+# the row count must then equal the block's line count (no blank line skipped) and the column
+# count the table's. A block with comments, blank lines or a line the C reader refuses is read
+# line by line: the same counts, line numbers and one-line errors as a whole-file read. Memory:
+# the float table (filled in place, sized from the file size) plus one block.
 
 CHUNK_BYTES = 2 << 20  # block size: numpy's per-call costs are paid off at ~0.5 MB; memory grows with it
 COMMENTS = ("#", "%")
@@ -283,8 +287,7 @@ def _has_comment(piece: bytes) -> bool:
 
 def _fast_sep(layout: _Layout) -> int | None:
     """The compiled reader's separator for a layout (-1: whitespace), or None when it is not to be
-    used: a separator it does not know, or numba not loaded (``convert`` of text stays without
-    numba: its import and the cached reader cost more memory and time than they save there)."""
+    used: a separator it does not know, or numba not loaded (see the section comment)."""
     if "numba" not in sys.modules:
         return None
     if layout.sep is None:
