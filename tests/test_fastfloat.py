@@ -207,3 +207,19 @@ def test_csv_and_pos_readers_fast_and_slow_agree(tmp_path, monkeypatch, fast_blo
     assert fast[1] == slow[1] and len(fast_blocks) > 20 and None not in fast_blocks
     for name in slow[0]:
         _assert_same((fast[0][name], {}), (slow[0][name], {}))
+
+
+def test_line_ends_and_bare_lf_count_with_mixed_line_ends(tmp_path, monkeypatch) -> None:
+    """The rtklibexplorer time-tag fit needs each row's line end and the LFs without CR (counted from
+    the LF positions per block): checked against the whole file's bytes."""
+    monkeypatch.setattr(text, "CHUNK_BYTES", 1024)
+    rows = [f"{0.01 * i:.4f},1,2,3,4,5,{i}" for i in range(3000)]
+    path = tmp_path / "imu.csv"
+    path.write_bytes(("\r\n".join(rows[:1000]) + "\n" + "\n".join(rows[1000:2000]) + "\r\n"
+                      + "\r\n".join(rows[2000:]) + "\r\n").encode())
+    tab = text._read_table(path, lambda first, header: text._Layout((7,), ","), need_ends=True)
+    raw = path.read_bytes()
+    assert tab.lf_only == raw.count(b"\n") - raw.count(b"\r\n") == 1000
+    line_ends = np.flatnonzero(np.frombuffer(raw, np.uint8) == 10) + 1
+    np.testing.assert_array_equal(tab.ends, line_ends[tab.numbers - 1])
+    assert len(tab.data) == 3000 and tab.data[:, 6].tolist() == list(range(3000))

@@ -252,12 +252,12 @@ def _read_table(path: str | os.PathLike, layout_of: Callable[[list[str], list[st
             n_lines = body_lines + cut
             if len(num):
                 numbers.append(num)
-                if need_ends:
-                    line_end = offset + np.append(np.flatnonzero(np.frombuffer(piece, np.uint8) == 10) + 1,
-                                                  len(piece))
-                    ends.append(line_end[num - line0])
-            if need_ends:
-                tab.lf_only += piece.count(b"\n") - piece.count(b"\r\n")
+            if need_ends:  # from the LF positions: each line's end, and the LFs without a CR before them
+                raw = np.frombuffer(piece, np.uint8)
+                lf = np.flatnonzero(raw == 10)
+                tab.lf_only += len(lf) - int(np.count_nonzero(raw[lf[lf > 0] - 1] == 13))  # (pieces end at LFs)
+                if len(num):
+                    ends.append((offset + np.append(lf + 1, len(piece)))[num - line0])
             line0 += n_lines
     tab.total = line0 - 1
     if rows.n == 0:
