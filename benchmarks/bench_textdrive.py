@@ -133,6 +133,8 @@ def format_inputs(sim: Path, week: int) -> dict[str, tuple[Path, str, str]]:
 
 
 def reader_rates(files: dict[str, tuple[Path, str, str]], week: int) -> None:
+    import numba  # noqa: F401  (loaded as in `process`: the text readers then use the compiled table reader)
+
     from insgnss_cli.decode import text
 
     read = {"imu": lambda p, f: text.read_imu_text(p, f, week), "gnss": lambda p, f: text.read_gnss_text(p, f, week),

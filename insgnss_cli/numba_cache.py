@@ -104,14 +104,19 @@ def start_numba() -> None:
     """numba's one-time set-up, before the first compiled call and with the collector paused
     (startup.py): the BLAS check (:func:`preload_blas`), then its type and implementation
     registries, which the first compiled call would otherwise build (about 0.25 s, and two full
-    collections over the objects it makes). When numba's layout differs the first call builds them."""
+    collections over the objects it makes), without numba's search for extension packages. When
+    numba's layout differs the first call builds them."""
     from insgnss_cli.startup import quiet_gc
 
     with quiet_gc():
         preload_blas()
         try:
+            from numba.core import entrypoints
             from numba.core.registry import cpu_target
 
+            # numba's search of every installed package for numba extensions (25 ms): the kernels
+            # use none, and loading one could only change how they compile
+            entrypoints._already_initialized = True
             cpu_target.target_context.refresh()
         except (ImportError, AttributeError):  # another numba layout: the first compiled call does it
             pass

@@ -17,7 +17,6 @@ import gc
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-
 _UNFREEZE_AT_EXIT: list[bool] = []  # registered once per process
 
 

@@ -48,6 +48,12 @@ def warm(folder: Path) -> list[str]:
     sim = folder / "sim"
     run_scenario(parse_model(Scenario, SCENARIO, "warm-up scenario"), sim)
     steps = ["simulate"]
+    from insgnss_cli.decode.text import read_imu_text
+
+    imu_text = folder / "kf_gins_imu.txt"  # the text readers' compiled table reader (decode/fastfloat.py)
+    imu_text.write_text("".join(f"{100.0 + 0.005 * k:.3f} 1e-5 2e-5 3e-5 0.01 0.02 0.049\n" for k in range(400)))
+    read_imu_text(imu_text, "kf-gins", 2300)
+    steps.append("text tables")
     if (sim / "receiver.obs").exists():
         convert(Sources(novatel=[sim / "receiver.obs", sim / "receiver.nav"], adis=sim / "imu.adis"),
                 folder / "rinex.h5")

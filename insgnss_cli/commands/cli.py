@@ -6,6 +6,7 @@ Every user-caused error (:class:`InputError`) ends as one line on stderr and exi
 
 from __future__ import annotations
 
+import os
 import sys
 
 from insgnss_cli.commands.app import app, err_console
@@ -47,6 +48,9 @@ def main() -> None:
     line instead of Typer's box), any OSError (permission, disk full, is a directory), text that is
     not UTF-8 and MemoryError. Anything else is an internal bug and raises.
     """
+    # pydantic's search of every installed package for its plugins (25 ms of each command): the
+    # config models and Typer's parameter adapters use none (a user's own setting is kept)
+    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
     try:  # Typer ≥ 0.24 carries its own copy of click
         from typer._click.exceptions import ClickException, NoArgsIsHelpError
         from typer.exceptions import Abort
