@@ -28,7 +28,7 @@ from insgnss_cli.timing import process_uptime_s
 class Results:
     report: dict
     out_dir: Path
-    solution: dict[str, np.ndarray]
+    solution: Mapping[str, np.ndarray]  # the run's solution columns (read from solution.h5 when asked for)
     files: list[Path] = field(default_factory=list)
 
 
@@ -78,10 +78,38 @@ class SolutionFile:
         self.f.close()
 
 
-def read_group(path: Path, group: str) -> dict[str, np.ndarray]:
-    """The columns of ``group`` of a closed solution file."""
-    with h5py.File(path, "r") as f:
-        return {k: v[()] for k, v in f[group].items() if isinstance(v, h5py.Dataset)}
+class SavedColumns(Mapping):
+    """The columns of ``group`` of a solution file (the run's, once it is in output.dir), each read
+    when first asked for and kept: the command line takes none of them, and reading the whole
+    solution back cost it time and memory (a 4 h run at 200 Hz: over 1 GB)."""
+
+    def __init__(self, path: Path, group: str) -> None:
+        self._path, self._group = Path(path), group
+        self._names: list[str] | None = None
+        self._read: dict[str, np.ndarray] = {}
+
+    def _columns(self) -> list[str]:
+        if self._names is None:
+            with h5py.File(self._path, "r") as f:
+                self._names = [k for k, v in f[self._group].items() if isinstance(v, h5py.Dataset)]
+        return self._names
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._read:
+            if name not in self._columns():
+                raise KeyError(name)
+            with h5py.File(self._path, "r") as f:
+                self._read[name] = f[self._group][name][()]
+        return self._read[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._columns()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._columns())
+
+    def __len__(self) -> int:
+        return len(self._columns())
 
 
 class FileColumns(Mapping):
@@ -304,7 +332,7 @@ class RunOutputs:
             files.append(write_plot_data(self.plotdata, out / PLOTDATA_FILE))
         files.append(write_html_report(out, "process"))
         files.append(write_run_hash(cfg, out))
-        return report, read_group(self.file.path, "solution") if final is None else final, files
+        return report, SavedColumns(Path(cfg.output.dir) / "solution.h5", "solution") if final is None else final, files
 
 
 def write_run_hash(cfg: Config, out: Path) -> Path:
