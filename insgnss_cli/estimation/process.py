@@ -206,10 +206,14 @@ def transition_offset_into(M: np.ndarray, F: np.ndarray, dt: float, cols: np.nda
     only (most of F is zero: :func:`error_dynamics`), which are left in ``cols``, ``cnt``
     (:func:`nonzero_columns`, n×n and n integers)."""
     n = F.shape[0]
-    nonzero_columns(F, cols, cnt)
-    for i in range(n):
+    for i in range(n):  # M = FΔt and the nonzeros of F (:func:`nonzero_columns`) in one pass
+        c = 0
         for j in range(n):
-            M[i, j] = F[i, j] * dt
+            f = F[i, j]
+            M[i, j] = f * dt
+            cols[i, c] = j
+            c += f != 0.0
+        cnt[i] = c
     for i in range(n):
         for t in range(cnt[i]):
             k = cols[i, t]
