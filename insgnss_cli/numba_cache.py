@@ -108,7 +108,7 @@ def start_numba() -> None:
     numba's layout differs the first call builds them."""
     from insgnss_cli.startup import quiet_gc
 
-    with quiet_gc():
+    with quiet_gc("numba registries"):
         preload_blas()
         try:
             from numba.core import entrypoints

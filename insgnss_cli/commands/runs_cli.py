@@ -29,7 +29,7 @@ def process(
 
     from insgnss_cli.startup import quiet_gc
 
-    with quiet_gc():  # the config's models and numba (imported with it) live to the end (startup.py)
+    with quiet_gc("config import"):  # its models and numba (imported with it) live to the end (startup.py)
         from insgnss_cli.config import Config
 
     if print_schema:
@@ -53,7 +53,7 @@ def process(
 
     check_output_dir(cfg.output.dir)
     check_replaceable(cfg.output.dir)  # before the run, not after it: another command's results stay
-    with quiet_gc():
+    with quiet_gc("pipeline import"):
         from insgnss_cli.evaluate.report import rich_table, smoothed_view, timing_sentence
         from insgnss_cli.pipeline import run
         from insgnss_cli.progress import announce_compilation, process_progress
