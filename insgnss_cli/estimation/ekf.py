@@ -190,9 +190,8 @@ def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,
       with the products of the rank-m K H taken first: O(n²m), not O(n³);
     * UKF: P + K Pxzᵀ + Pxz Kᵀ + K S Kᵀ = B − (Gᵀ − K S) Kᵀ (= P − K S Kᵀ for this K).
 
-    The result, symmetric in exact arithmetic, is symmetrized. ``consider``
-    (bool mask, n) marks consider states (Schmidt–Kalman): their gain rows are set to zero; both
-    forms hold for any gain.
+    The result, symmetric in exact arithmetic, is symmetrized. ``consider`` (bool mask, n) marks
+    consider states (Schmidt–Kalman): their gain rows are set to zero; both forms hold for any gain.
     """
     S = inn.S
     L, ok = _cholesky(np.ascontiguousarray(S, dtype=np.float64))
