@@ -81,7 +81,7 @@ class SolutionFile:
 class SavedColumns(Mapping):
     """The columns of ``group`` of a solution file (the run's, once it is in output.dir), each read
     when first asked for and kept: the command line takes none of them, and reading the whole
-    solution back cost it time and memory (a 4 h run at 200 Hz: over 1 GB)."""
+    solution back cost it time and memory (a 4 h run with 200 Hz output rows: over 1 GB)."""
 
     def __init__(self, path: Path, group: str) -> None:
         self._path, self._group = Path(path), group
