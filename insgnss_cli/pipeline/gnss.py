@@ -81,13 +81,13 @@ def gnss_measurements(trial: Trial, cfg: Config, t0: float, span_s: float,
     r_e = geodetic_to_ecef(lat, lon, h)
     inflation = position_error_inflation(g, t)
     floors = sigma_floor_counts(g, sig[keep], sig_v[keep], np.isfinite(v_enu[keep]).all(axis=1))
-    meas = []
-    for i in np.flatnonzero(keep):
-        R_pos = inflation * enu_cov_to_ecef(lat[i], lon[i], np.maximum(sig[i], g.pos_sigma_floor_m))
-        has_v = g.use_velocity and np.all(np.isfinite(v_enu[i]))
-        v_e = C_e_l(lat[i], lon[i]).T @ v_enu[i] if has_v else None
-        R_vel = enu_cov_to_ecef(lat[i], lon[i], np.maximum(sig_v[i], g.vel_sigma_floor_m_s)) if has_v else None
-        meas.append(LcMeasurement(float(t[i]), r_e[i], v_e, R_pos, R_vel, int(nsats[i])))
+    k = np.flatnonzero(keep)  # every epoch's ECEF covariances and velocity at once
+    R_pos = inflation * enu_cov_to_ecef(lat[k], lon[k], np.maximum(sig[k], g.pos_sigma_floor_m))
+    has_v = np.isfinite(v_enu[k]).all(axis=1) & g.use_velocity
+    v_e = np.einsum("nji,nj->ni", C_e_l(lat[k], lon[k]), np.where(has_v[:, None], v_enu[k], 0.0))  # Cᵀ v_enu
+    R_vel = enu_cov_to_ecef(lat[k], lon[k], np.maximum(np.where(has_v[:, None], sig_v[k], 1.0), g.vel_sigma_floor_m_s))
+    meas = [LcMeasurement(float(t[i]), r_e[i], v_e[j] if has_v[j] else None, R_pos[j], R_vel[j] if has_v[j] else None,
+                          int(nsats[i])) for j, i in enumerate(k)]
     info = {"source": source, "epochs": int(len(t)), "used": len(meas), "removed_by_outages": int((~keep).sum()),
             "outage_windows_s": [[a - t0, b - t0] for a, b in windows], "pos_variance_inflation": inflation,
             "sigma_floor_raised": floors, **selection_info}

@@ -37,10 +37,12 @@ class LcMeasurement:
     n_sats: int = 0  # satellites in the GNSS solution (for the report)
 
 
-def enu_cov_to_ecef(lat: float, lon: float, sigma_enu: np.ndarray) -> np.ndarray:
-    """diag(σ_E², σ_N², σ_U²) in ENU → ECEF covariance Cᵀ D C with C = C_e_l."""
+def enu_cov_to_ecef(lat: np.ndarray | float, lon: np.ndarray | float, sigma_enu: np.ndarray) -> np.ndarray:
+    """diag(σ_E², σ_N², σ_U²) in ENU → ECEF covariance Cᵀ D C with C = C_e_l, of one position or
+    of many at once (lat, lon (N,), sigma_enu (N, 3) → (N, 3, 3))."""
     C = C_e_l(lat, lon)
-    return (C.T * np.asarray(sigma_enu, float) ** 2) @ C  # Cᵀ D: column k of Cᵀ scaled by σ_k²
+    C_T = np.swapaxes(C, -1, -2)
+    return (C_T * np.asarray(sigma_enu, float)[..., None, :] ** 2) @ C  # Cᵀ D: column k of Cᵀ scaled by σ_k²
 
 
 def lc_model(nav: np.ndarray, omega_ib_b: np.ndarray, layout: StateLayout, lever_b: np.ndarray,
