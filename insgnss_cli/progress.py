@@ -2,8 +2,8 @@
 
 A bar is drawn only when stderr is a terminal; in CI and pipes the commands stay quiet (nothing
 is printed per update). The one-time JIT compilation of the filter kernels is announced on
-stderr whether or not it is a terminal (one line; ``note:`` in front when it is not), because
-it takes tens of seconds once per install and looks like a hang otherwise.
+stderr when numba starts it, whether or not stderr is a terminal (one line; ``note:`` in front
+when it is not), because it takes tens of seconds once per install and looks like a hang otherwise.
 """
 
 from __future__ import annotations
@@ -25,30 +25,32 @@ def stderr_is_tty(stream: TextIO | None = None) -> bool:
         return False
 
 
-def kernels_cached() -> bool:
-    """True when numba's on-disk cache holds the filter kernel (``kernels.propagate``) for this
-    source: its index file (``kernels.propagate-<line>.py<ver>.nbi`` in the folder of numba_cache.py) exists
-    and matches the source file's stamp. Unknown (numba internals changed) counts as cached."""
-    try:
-        from insgnss_cli.estimation import kernels
-
-        cache_file = kernels.propagate._cache._cache_file
-        return bool(cache_file._load_index())
-    except Exception:  # noqa: BLE001 - a numba without these internals: say nothing
-        return True
-
-
 def compile_note_text(tty: bool) -> str:
     return COMPILE_NOTE if tty else f"note: {COMPILE_NOTE}"
 
 
-def announce_compilation(stream: TextIO | None = None) -> bool:
-    """Print the compile note on stderr when the kernels are not cached; True when printed."""
-    stream = sys.stderr if stream is None else stream
-    if kernels_cached():
-        return False
-    print(compile_note_text(stderr_is_tty(stream)), file=stream, flush=True)
-    return True
+@contextmanager
+def compile_note(stream: TextIO | None = None) -> Iterator[None]:
+    """Within the block, print the compile note on ``stream`` (stderr) at the first kernel numba
+    compiles (numba's ``numba:compile`` event: its cache had none for this source, once per install
+    or after an update). A run whose kernels all come from the cache prints nothing, nor does one
+    that an input error stops before its first compiled call."""
+    from numba.core import event
+
+    class CompileNote(event.Listener):
+        def __init__(self, out: TextIO) -> None:
+            self.out: TextIO | None = out
+
+        def on_start(self, ev: event.Event) -> None:
+            if self.out is not None:
+                print(compile_note_text(stderr_is_tty(self.out)), file=self.out, flush=True)
+                self.out = None  # once per block
+
+        def on_end(self, ev: event.Event) -> None:
+            pass
+
+    with event.install_listener("numba:compile", CompileNote(sys.stderr if stream is None else stream)):
+        yield
 
 
 @contextmanager

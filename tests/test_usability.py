@@ -91,13 +91,35 @@ def test_progress_is_quiet_without_a_terminal_and_draws_on_one():
     assert "filter" in buf.getvalue() and "decode" in buf.getvalue()
 
 
-def test_compile_note_only_when_the_kernel_cache_is_absent(demo_run, monkeypatch):
-    assert prog.kernels_cached()  # the kernels ran in demo_run: numba's index file is there and current
+def test_compile_note_only_when_numba_compiles(demo_run):
+    """The note comes at the first kernel numba compiles inside the block, once; kernels from the
+    cache (the demo run filled it) and compiles outside the block print nothing."""
+    import numba
+    import numpy as np
+
+    from insgnss_cli.nav.earth import ecef_to_geodetic
+
     out = io.StringIO()  # not a terminal
-    assert not prog.announce_compilation(out) and out.getvalue() == ""
-    monkeypatch.setattr(prog, "kernels_cached", lambda: False)
-    assert prog.announce_compilation(out)
+    with prog.compile_note(out):
+        ecef_to_geodetic(np.array([[6378137.0, 0.0, 0.0]]))  # cached by the demo run: loaded, not compiled
+        assert out.getvalue() == ""
+
+        @numba.njit
+        def fresh(x):
+            return x + 1
+
+        @numba.njit
+        def fresh_too(x):
+            return x * 2
+
+        assert fresh(1) == 2 and fresh_too(2) == 4  # two compiles: one note
     assert out.getvalue() == "note: compiling kernels, once per install\n"
+
+    @numba.njit
+    def after(x):
+        return x - 1
+
+    assert after(1) == 0 and out.getvalue().count("note:") == 1  # outside the block: nothing
     assert prog.compile_note_text(True) == "compiling kernels, once per install"
 
 

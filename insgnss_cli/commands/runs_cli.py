@@ -56,10 +56,9 @@ def process(
     with quiet_gc("pipeline import"):
         from insgnss_cli.evaluate.report import rich_table, smoothed_view, timing_sentence
         from insgnss_cli.pipeline import run
-        from insgnss_cli.progress import announce_compilation, process_progress
+        from insgnss_cli.progress import compile_note, process_progress
 
-    announce_compilation()
-    with process_progress(err_console) as progress:
+    with process_progress(err_console) as progress, compile_note():  # (the note above a bar, if one)
         res = run(cfg, yaml.safe_dump(data, sort_keys=False), progress, config_path=config.resolve())
     health = res.report["health"]
     colour = {"ok": "green", "degraded": "yellow"}.get(health["verdict"], "red")
