@@ -20,7 +20,7 @@ from insgnss_cli.evaluate.metrics import errors_vs_reference, outage_drift, visi
 from insgnss_cli.evaluate.plotdata import PLOTDATA_FILE, error_plots, plot_data, write_plot_data
 from insgnss_cli.evaluate.report import build_report, complete_report, to_json_safe, write_report
 from insgnss_cli.schema import SYSTEM_NAMES, make_group
-from insgnss_cli.store import GroupAppender, Trial, write_groups
+from insgnss_cli.store import GroupAppender, Trial, read_columns, write_groups
 from insgnss_cli.timing import process_uptime_s
 
 
@@ -66,7 +66,7 @@ class SolutionFile:
     def columns(self, group: str) -> FileColumns:
         """A group written before, its columns read as they are asked for (:class:`FileColumns`)."""
         self.f.flush()
-        return FileColumns(self.f[group])
+        return FileColumns.of_group(self.f[group])
 
     def write_innovations(self, innovations: dict) -> None:
         if len(innovations.get("t", [])):
@@ -78,28 +78,40 @@ class SolutionFile:
         self.f.close()
 
 
-class SavedColumns(Mapping):
-    """The columns of ``group`` of a solution file (the run's, once it is in output.dir), each read
-    when first asked for and kept: the command line takes none of them, and reading the whole
-    solution back cost it time and memory (a 4 h run with 200 Hz output rows: over 1 GB)."""
+class FileColumns(Mapping):
+    """The columns of a solution-file group, each read when first asked for and kept: the evaluation
+    and the plots read what they take, not the whole solution (memory). ``names()`` lists them,
+    ``read(name)`` reads one: from the open file during the run (:meth:`of_group`), from the closed
+    one in output.dir for the Results (:meth:`of_file`: the command line takes none of them, and
+    reading the whole solution back cost time and memory, a 4 h run with 200 Hz output rows over 1 GB)."""
 
-    def __init__(self, path: Path, group: str) -> None:
-        self._path, self._group = Path(path), group
+    def __init__(self, names: Callable[[], list[str]], read: Callable[[str], np.ndarray]) -> None:
+        self._list, self._load = names, read
         self._names: list[str] | None = None
         self._read: dict[str, np.ndarray] = {}
 
+    @classmethod
+    def of_group(cls, group: h5py.Group) -> FileColumns:
+        return cls(lambda: _datasets(group), lambda name: group[name][()])
+
+    @classmethod
+    def of_file(cls, path: Path, group: str) -> FileColumns:
+        def names() -> list[str]:
+            with h5py.File(path, "r") as f:
+                return _datasets(f[group])
+
+        return cls(names, lambda name: read_columns(path, group, [name])[name])
+
     def _columns(self) -> list[str]:
         if self._names is None:
-            with h5py.File(self._path, "r") as f:
-                self._names = [k for k, v in f[self._group].items() if isinstance(v, h5py.Dataset)]
+            self._names = self._list()
         return self._names
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name not in self._read:
             if name not in self._columns():
                 raise KeyError(name)
-            with h5py.File(self._path, "r") as f:
-                self._read[name] = f[self._group][name][()]
+            self._read[name] = self._load(name)
         return self._read[name]
 
     def __contains__(self, name: object) -> bool:
@@ -112,30 +124,8 @@ class SavedColumns(Mapping):
         return len(self._columns())
 
 
-class FileColumns(Mapping):
-    """The columns of a group of an open solution file, each read when first asked for and kept: the
-    evaluation and the plots read what they take, not the whole solution (memory)."""
-
-    def __init__(self, group: h5py.Group) -> None:
-        self._group = group
-        self._names = [k for k, v in group.items() if isinstance(v, h5py.Dataset)]
-        self._read: dict[str, np.ndarray] = {}
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        if name not in self._read:
-            if name not in self._names:
-                raise KeyError(name)
-            self._read[name] = self._group[name][()]
-        return self._read[name]
-
-    def __contains__(self, name: object) -> bool:
-        return name in self._names
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._names)
-
-    def __len__(self) -> int:
-        return len(self._names)
+def _datasets(group: h5py.Group) -> list[str]:
+    return [k for k, v in group.items() if isinstance(v, h5py.Dataset)]
 
 
 SMOOTHED_FIELDS = ("rms", "max", "p95", "outages", "outage_horizontal_drift_rms_m", "nees", "evaluation")
@@ -294,7 +284,7 @@ class RunOutputs:
         """Report (json/md/html), plots and run hash: (report, the run's solution, files written).
         ``estimated_of(solution)``: report.estimated of the run's solution."""
         cfg, fwd, sm = self.cfg, self.forward, self.smoothed
-        # the run's solution read as asked for until the file is closed, then whole for the Results
+        # the run's solution read as asked for: from the open file, then from output.dir for the Results
         final = self.file.columns("solution") if sm is not None else fwd["solution"]
         command_s = process_uptime_s()
         timing = {**timing, "realtime_factor": timing["data_s"] / timing["wall_s"] if timing["wall_s"] > 0 else None,
@@ -322,7 +312,7 @@ class RunOutputs:
             if sm is not None:
                 files.append(plot_smoother_qc(fwd["solution"], final, self.windows_abs, out / "plots", t0=self.t0))
         self.file.close()  # report.html reads and hashes it
-        if isinstance(final, FileColumns):  # read whole at the end, once the columns read so far are gone (memory)
+        if isinstance(final, FileColumns):  # the columns read so far let go (memory)
             if fwd["solution"] is final:
                 fwd["solution"] = None
             final = None
@@ -332,7 +322,9 @@ class RunOutputs:
             files.append(write_plot_data(self.plotdata, out / PLOTDATA_FILE))
         files.append(write_html_report(out, "process"))
         files.append(write_run_hash(cfg, out))
-        return report, SavedColumns(Path(cfg.output.dir) / "solution.h5", "solution") if final is None else final, files
+        if final is None:
+            final = FileColumns.of_file(Path(cfg.output.dir) / "solution.h5", "solution")
+        return report, final, files
 
 
 def write_run_hash(cfg: Config, out: Path) -> Path:

@@ -295,7 +295,7 @@ class _LazyGroup(Group):
     def columns(self) -> dict[str, np.ndarray]:
         missing = [c for c in self.shapes if c not in self._loaded]
         if missing:
-            self._loaded.update(_read_columns(self._path, self.name, missing))
+            self._loaded.update(read_columns(self._path, self.name, missing))
         return self._loaded
 
     def __len__(self) -> int:
@@ -304,7 +304,7 @@ class _LazyGroup(Group):
 
     def __getitem__(self, key: str) -> np.ndarray:
         if key not in self._loaded and key in self.shapes:
-            self._loaded.update(_read_columns(self._path, self.name, [key]))
+            self._loaded.update(read_columns(self._path, self.name, [key]))
         return self._loaded[key]
 
     def forget(self) -> None:
@@ -317,10 +317,10 @@ class _LazyGroup(Group):
         if step <= 1:
             return {c: self[c] for c in names}
         held = {c: self._loaded[c][::step] for c in names if c in self._loaded}
-        return {**held, **_read_columns(self._path, self.name, [c for c in names if c not in held], step)}
+        return {**held, **read_columns(self._path, self.name, [c for c in names if c not in held], step)}
 
 
-def _read_columns(path: Path, group: str, names: list[str], step: int = 1) -> dict[str, np.ndarray]:
+def read_columns(path: Path, group: str, names: list[str], step: int = 1) -> dict[str, np.ndarray]:
     """Datasets of one group (every ``step``-th row), cast to the schema's dtypes."""
     spec = GROUPS.get(group, {})
     out = {}

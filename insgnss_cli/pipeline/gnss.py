@@ -82,10 +82,12 @@ def gnss_measurements(trial: Trial, cfg: Config, t0: float, span_s: float,
     inflation = position_error_inflation(g, t)
     floors = sigma_floor_counts(g, sig[keep], sig_v[keep], np.isfinite(v_enu[keep]).all(axis=1))
     k = np.flatnonzero(keep)  # every epoch's ECEF covariances and velocity at once
-    R_pos = inflation * enu_cov_to_ecef(lat[k], lon[k], np.maximum(sig[k], g.pos_sigma_floor_m))
+    C = C_e_l(lat[k], lon[k])
+    R_pos = inflation * enu_cov_to_ecef(lat[k], lon[k], np.maximum(sig[k], g.pos_sigma_floor_m), C)
     has_v = np.isfinite(v_enu[k]).all(axis=1) & g.use_velocity
-    v_e = np.einsum("nji,nj->ni", C_e_l(lat[k], lon[k]), np.where(has_v[:, None], v_enu[k], 0.0))  # Cᵀ v_enu
-    R_vel = enu_cov_to_ecef(lat[k], lon[k], np.maximum(np.where(has_v[:, None], sig_v[k], 1.0), g.vel_sigma_floor_m_s))
+    v_e = np.einsum("nji,nj->ni", C, np.where(has_v[:, None], v_enu[k], 0.0))  # Cᵀ v_enu
+    sig_v_k = np.maximum(np.where(has_v[:, None], sig_v[k], 1.0), g.vel_sigma_floor_m_s)
+    R_vel = enu_cov_to_ecef(lat[k], lon[k], sig_v_k, C)
     meas = [LcMeasurement(float(t[i]), r_e[i], v_e[j] if has_v[j] else None, R_pos[j], R_vel[j] if has_v[j] else None,
                           int(nsats[i])) for j, i in enumerate(k)]
     info = {"source": source, "epochs": int(len(t)), "used": len(meas), "removed_by_outages": int((~keep).sum()),

@@ -37,10 +37,11 @@ class LcMeasurement:
     n_sats: int = 0  # satellites in the GNSS solution (for the report)
 
 
-def enu_cov_to_ecef(lat: np.ndarray | float, lon: np.ndarray | float, sigma_enu: np.ndarray) -> np.ndarray:
-    """diag(σ_E², σ_N², σ_U²) in ENU → ECEF covariance Cᵀ D C with C = C_e_l, of one position or
-    of many at once (lat, lon (N,), sigma_enu (N, 3) → (N, 3, 3))."""
-    C = C_e_l(lat, lon)
+def enu_cov_to_ecef(lat: np.ndarray | float, lon: np.ndarray | float, sigma_enu: np.ndarray,
+                    C: np.ndarray | None = None) -> np.ndarray:
+    """diag(σ_E², σ_N², σ_U²) in ENU → ECEF covariance Cᵀ D C with C = C_e_l (given, or computed),
+    of one position or of many at once (lat, lon (N,), sigma_enu (N, 3) → (N, 3, 3))."""
+    C = C_e_l(lat, lon) if C is None else C
     C_T = np.swapaxes(C, -1, -2)
     return (C_T * np.asarray(sigma_enu, float)[..., None, :] ** 2) @ C  # Cᵀ D: column k of Cᵀ scaled by σ_k²
 
