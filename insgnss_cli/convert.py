@@ -181,7 +181,7 @@ def decode_sources(src: Sources, progress=None) -> ConvertResult:
         done(_size(src.reference_file))
     if not any(len(g) for g in groups.values()):
         raise InputError("no usable data in the inputs (" + ", ".join(p.name for p in src.files()) + ")")
-    warnings = _warnings(report)
+    warnings = decode_warnings(report)
     if src.base:
         from insgnss_cli.basestation import decode_base
 
@@ -201,8 +201,8 @@ _ANOMALY_KEYS = ("bad_crc", "resyncs", "bytes_skipped", "truncated", "time_nonfi
                  "counter_jumps", "delta_fallback", "sys_e_flag_nonzero")
 
 
-def _warnings(report: dict) -> list[str]:
-    """One summary line for everything that was dropped, rejected or looked wrong."""
+def decode_warnings(report: dict) -> list[str]:
+    """One summary line for everything that was dropped, rejected or looked wrong (of a decode report)."""
     parts = []
     nov = report.get("novatel", {})
     if nov.get("rejected_frames"):

@@ -234,7 +234,7 @@ def test_walk_cpstdev_15_phases_are_invalid_and_counted(walk):
     as no phase (adr NaN, phase_lock False, like a clear cpValid) and named in convert's warning. The
     walk has 8 of them among its cpValid phases (counted independently with pyubx2)."""
     pyubx2 = pytest.importorskip("pyubx2")
-    from insgnss_cli.convert import _warnings
+    from insgnss_cli.convert import decode_warnings
 
     path, g, r = walk
     n_invalid = 0
@@ -249,7 +249,7 @@ def test_walk_cpstdev_15_phases_are_invalid_and_counted(walk):
     assert int(cp_valid_bit.sum() - obs["phase_lock"].sum()) == n_invalid
     assert np.array_equal(np.isfinite(obs["adr"]), obs["phase_lock"])
     assert np.isnan(obs["adr_std"][cp_valid_bit & ~obs["phase_lock"]]).all()
-    assert "cpStdev 15 = invalid) 8" in _warnings({"ubx": {path.name: r}})[0]
+    assert "cpStdev 15 = invalid) 8" in decode_warnings({"ubx": {path.name: r}})[0]
 
 
 # ------------------------------------------------------------------------------ broken inputs

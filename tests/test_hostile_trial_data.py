@@ -12,6 +12,7 @@ import sys
 import h5py
 import numpy as np
 import pytest
+import yaml
 from conftest import ROOT, demo_run
 
 
@@ -79,3 +80,46 @@ def test_non_finite_imu_samples_leaving_a_long_gap_are_refused_with_the_reason(s
     code, err, _ = _process(_nan_imu(sample_trial, tmp_path / "n20.h5", slice(20000, 20020)), tmp_path / "out")
     assert code == 2 and err.count("\n") == 1
     assert "IMU gap of 0.210 s (left by 20 samples with a non-finite increment)" in err
+
+
+def test_an_imu_increment_beyond_any_imus_range_is_dropped_with_a_warning(sample_trial, tmp_path):
+    """A valid but absurd value (1e300 rad in one increment; a wrong unit gives the same) is dropped
+    and said, not fed to the filter (before: "diverged: covariance lost positive definiteness")."""
+    trial = tmp_path / "absurd.h5"
+    shutil.copy(sample_trial, trial)
+    with h5py.File(trial, "a") as f:
+        d = f["imu/dtheta"][()]
+        d[20000, 0] = 1e300
+        f["imu/dtheta"][...] = d
+    code, err, report = _process(trial, tmp_path / "out")
+    assert code == 0 and report["health"]["verdict"] == "ok"
+    assert "warning: imu: 1 samples with an increment beyond any IMU's range" in err
+    assert "dropped (first at t = 200.000 s)" in err and report["imu"]["bridged_gaps"] >= 1
+
+
+def test_what_decoding_text_sources_dropped_is_said_by_process_also_from_the_cache(sample_trial, tmp_path):
+    """A run that converts its text sources itself carries convert's warning (a NaN line skipped),
+    and again when the converted trial comes from the run folder's cache; a trial file carries none."""
+    from insgnss_cli.config import load_config
+    from insgnss_cli.pipeline.inputs import load_trial, source_warnings
+    from insgnss_cli.simulate.kf_gins_writer import write_kf_gins_gnss, write_kf_gins_imu
+
+    with h5py.File(sample_trial, "r") as f:
+        imu, pos = ({k: v[()] for k, v in f[g].items()} for g in ("imu", "gnss/pos"))
+    keep = imu["t"] < imu["t"][0] + 30.0
+    write_kf_gins_imu(tmp_path / "imu.txt", imu["t"][keep], imu["dtheta"][keep], imu["dvel"][keep])
+    lines = (tmp_path / "imu.txt").read_text().splitlines(True)
+    fields = lines[1000].split()
+    lines[1000] = " ".join([fields[0], "nan", *fields[2:]]) + "\n"
+    (tmp_path / "imu.txt").write_text("".join(lines))
+    write_kf_gins_gnss(tmp_path / "gnss.txt", pos["t"], pos["lat"], pos["lon"], pos["h"], pos["sigma_enu"])
+    week = int(imu["t"][0] // 604800)
+    cfg_path = tmp_path / "text.yaml"
+    sources = {"imu_text": {"path": str(tmp_path / "imu.txt"), "format": "kf-gins"},
+               "gnss_text": {"path": str(tmp_path / "gnss.txt"), "format": "kf-gins"}, "gps_week": week}
+    cfg_path.write_text(yaml.safe_dump({"trial": sources, "output": {"dir": str(tmp_path / "out")}}))
+    cfg, _ = load_config(cfg_path)
+    for _ in range(2):  # converted, then from the cache
+        said = source_warnings(cfg, load_trial(cfg))
+        assert len(said) == 1 and "imu.txt: skipped non-finite value 1" in said[0]
+    assert source_warnings(load_config(cfg_path, [f"trial={sample_trial}"])[0], load_trial(cfg)) == []

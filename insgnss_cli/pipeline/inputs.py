@@ -15,13 +15,15 @@ from pathlib import Path
 import numpy as np
 
 from insgnss_cli.config import Config, TrialSources
-from insgnss_cli.convert import Sources, convert
+from insgnss_cli.convert import Sources, convert, decode_warnings
 from insgnss_cli.errors import InputError
 from insgnss_cli.nav.frames import euler_to_C_b_l
 from insgnss_cli.store import Trial, input_record
 
 DEG = math.pi / 180.0
 MAX_BRIDGED_GAP_S = 0.05
+MAX_RATE_RAD_S = 100.0  # 5 700 deg/s: beyond the range of any IMU (tactical gyros reach ±2 000 deg/s)
+MAX_SPECIFIC_FORCE_M_S2 = 10_000.0  # about 1 000 g: beyond any IMU's accelerometers (high-g MEMS: ±200 g)
 LARGE_TIME_OFFSET_S = 1.0  # an IMU time offset beyond this is more likely a unit slip than a clock
 
 
@@ -37,6 +39,13 @@ def load_trial(cfg: Config) -> Trial:
     if not cached.exists():
         convert(src, cached)
     return Trial(cached)
+
+
+def source_warnings(cfg: Config, trial: Trial) -> list[str]:
+    """What decoding the configured sources dropped or doubted (convert's warning, from the trial's
+    decode report: also when the converted trial came from the cache); none for a trial file, whose
+    convert said it."""
+    return [] if isinstance(cfg.trial, Path) else decode_warnings(trial.decode_report)
 
 
 def _sources(t: TrialSources) -> Sources:
@@ -71,13 +80,23 @@ def imu_in_body(trial: Trial, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.n
                              f"{int(cut.sum())} IMU samples; the trial's IMU data span 0–{t[-1] - t_trial0:.1f} s "
                              "(seconds after its first IMU sample)", "processing")
         t, dth, dv = t[cut], dth[cut], dv[cut]
-    bad = ~(np.isfinite(dth).all(axis=1) & np.isfinite(dv).all(axis=1))
-    if bad.any():  # a damaged trial (the decoders drop such samples): dropped, the gap bridged or refused below
-        k = int(np.argmax(bad))
+    finite = np.isfinite(dth).all(axis=1) & np.isfinite(dv).all(axis=1)
+    interval = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    with np.errstate(invalid="ignore", over="ignore"):  # (the non-finite rows are counted apart)
+        absurd = finite & ((np.linalg.norm(dth, axis=1) > MAX_RATE_RAD_S * interval)
+                           | (np.linalg.norm(dv, axis=1) > MAX_SPECIFIC_FORCE_M_S2 * interval))
+    range_note = (f" (|ω| > {MAX_RATE_RAD_S:g} rad/s or |f| > {MAX_SPECIFIC_FORCE_M_S2:g} m/s² over the nominal "
+                  "interval: a damaged value or a wrong unit)")
+    dropped = [(drop, what, note) for drop, what, note in (  # the decoders drop non-finite samples already
+        (~finite, "a non-finite increment", ""), (absurd, "an increment beyond any IMU's range", range_note))
+        if drop.any()]
+    for drop, what, note in dropped:  # dropped; the gap they leave is bridged or refused below
+        k = int(np.argmax(drop))
         window.setdefault("warnings", []).append(
-            f"imu: {int(bad.sum())} samples with a non-finite increment dropped (first at t = {t[k] - t[0]:.3f} s); "
+            f"imu: {int(drop.sum())} samples with {what}{note} dropped (first at t = {t[k] - t[0]:.3f} s); "
             "the gap they leave is bridged or refused like any other")
-        t, dth, dv = t[~bad], dth[~bad], dv[~bad]
+    bad = ~finite | absurd
+    t, dth, dv = t[~bad], dth[~bad], dv[~bad]
     if len(t) < 100:
         raise InputError(f"only {len(t)} IMU samples", str(trial.path))
     if any(cfg.imu.mounting_rpy_deg):
@@ -90,7 +109,8 @@ def imu_in_body(trial: Trial, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.n
     big = gap[dt[gap] > MAX_BRIDGED_GAP_S]
     if big.size:
         k = int(big[0])
-        why = f" (left by {int(bad.sum())} samples with a non-finite increment)" if bad.any() else ""
+        left = " and ".join(f"{int(d.sum())} samples with {w}" for d, w, _ in dropped)
+        why = f" (left by {left})" if left else ""
         raise InputError(f"IMU gap of {dt[k]:.3f} s{why} (nominal interval {nominal:.4f} s) cannot be bridged",
                          f"{trial.path} at t = {t[k] - t[0]:.3f} s")
     if gap.size:  # the sample after a short gap holds one interval: scale it to the gap (rate × gap)

@@ -20,7 +20,7 @@ from insgnss_cli.output import Results
 from insgnss_cli.pipeline.carrier import carrier_rows
 from insgnss_cli.pipeline.epochs import run_epochs
 from insgnss_cli.pipeline.gnss import gnss_measurements, tc_isb_systems
-from insgnss_cli.pipeline.inputs import imu_in_body, load_trial
+from insgnss_cli.pipeline.inputs import imu_in_body, load_trial, source_warnings
 from insgnss_cli.pipeline.reference import reference_for
 from insgnss_cli.pipeline.results import RunContext, isb_report, publish, run_outputs
 from insgnss_cli.pipeline.solution import row_columns
@@ -44,6 +44,9 @@ def _run(cfg: Config, config_text: str, progress: Callable[[float, float, int], 
     start_numba()  # before the first compiled call (numba_cache.py)
     trial = load_trial(cfg)
     t, dth, dv, imu_info = imu_in_body(trial, cfg)
+    decoded = source_warnings(cfg, trial)  # the inputs stage's warnings: decoding, then the IMU samples
+    if decoded:
+        imu_info["warnings"] = decoded + imu_info.get("warnings", [])
     t0 = imu_info.get("trial_t0", float(t[0]))  # the trial's first IMU sample, also with a processing window
     span = float(t[-1] - t0)
     errors = imu_errors_si(cfg.imu, cfg.gnss)
