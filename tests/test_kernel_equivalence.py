@@ -91,7 +91,7 @@ def test_structured_covariance_step_equals_the_dense_products(states, coupling, 
     L = layout(states, coupling, **kw)
     rng = np.random.default_rng(7 * L.n)
     off, proc = L.offsets(), NOISE.params()
-    scratch = kernels._cov_scratch(L.n)
+    scratch = kernels._cov_scratch(L.n, off, proc)
     for _ in range(5):
         nav, dt = _nav(rng), rng.uniform(0.005, 0.05)
         acc = np.concatenate((rng.normal(0.0, 0.5, 3), rng.normal(0.0, 3.0, 3) + [0.0, 0.0, 9.8])) * dt

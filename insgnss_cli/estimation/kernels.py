@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from insgnss_cli.estimation.process import error_dynamics, nonzero_columns, transition_offset_into
+from insgnss_cli.estimation.process import error_dynamics, structural_pattern, transition_offset_into
 from insgnss_cli.estimation.states import MIS_COL, MIS_ROW
-from insgnss_cli.nav.frames import quat_to_dcm
+from insgnss_cli.nav.frames import quat_to_dcm_into
 from insgnss_cli.nav.strapdown import strapdown_into
 
 C_K, C_FRAC, C_T, C_COV_DT, C_OUT = 0, 1, 2, 3, 4
@@ -112,51 +112,53 @@ def propagate_points_parallel(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarra
 
 
 @njit(cache=True)
-def _cov_scratch(n: int) -> tuple:
-    """Work arrays of :func:`_propagate_cov` for n states: F, Q_c, M = Φ − I, a product (n×n), the
-    nonzero columns of each row of M (cols[i, :cnt[i]]), and the mean rates (ω_b, f_b) (6)."""
+def _cov_scratch(n: int, off: np.ndarray, proc: np.ndarray) -> tuple:
+    """Work arrays of :func:`_propagate_cov` for n states: F, Q_c, M = Φ − I, a product (n×n),
+    where F and M can be nonzero in this layout (``process.structural_pattern``), and r_e, C_b_e
+    and the mean rates ω_b, f_b of the step (arrays of their own: views of ``nav`` and ``acc``
+    would cost a reference count each). F, Q_c and M start zeroed: entries outside the pattern
+    stay zero."""
     return (np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)),
-            np.zeros((n, n), np.int64), np.zeros(n, np.int64), np.zeros(6))
+            structural_pattern(off, proc, n), np.zeros(3), np.zeros((3, 3)), np.zeros(3), np.zeros(3))
 
 
 @njit(cache=True)
-def _phi_times_into(out: np.ndarray, M: np.ndarray, cols: np.ndarray, cnt: np.ndarray, X: np.ndarray) -> None:
-    """out = Φ X = X + M X (Φ = I + M), over the nonzeros of M."""
+def _phi_times_into(out: np.ndarray, M: np.ndarray, pattern: np.ndarray, X: np.ndarray) -> None:
+    """out = Φ X = X + M X (Φ = I + M), over the entries of M in ``pattern[1]``."""
     for i in range(X.shape[0]):
         for j in range(X.shape[1]):
             out[i, j] = X[i, j]
-        for t in range(cnt[i]):
-            k = cols[i, t]
+        for t in range(pattern[1, i, 0]):
+            k = pattern[1, i, 1 + t]
             m = M[i, k]
             for j in range(X.shape[1]):
                 out[i, j] += m * X[k, j]
 
 
 @njit(cache=True)
-def _times_phi_t_into(P: np.ndarray, A: np.ndarray, M: np.ndarray, cols: np.ndarray, cnt: np.ndarray) -> None:
+def _times_phi_t_into(P: np.ndarray, A: np.ndarray, M: np.ndarray, pattern: np.ndarray) -> None:
     """P = A Φᵀ = A + A Mᵀ for A = Φ X with X symmetric: the upper triangle, mirrored (the result is
     symmetric in exact arithmetic)."""
     n = A.shape[0]
     for i in range(n):
         for j in range(i, n):
             s = A[i, j]
-            for t in range(cnt[j]):
-                k = cols[j, t]
+            for t in range(pattern[1, j, 0]):
+                k = pattern[1, j, 1 + t]
                 s += A[i, k] * M[j, k]
             P[i, j] = s
             P[j, i] = s
 
 
 @njit(cache=True)
-def _sandwich(X: np.ndarray, A: np.ndarray, M: np.ndarray, cols: np.ndarray, cnt: np.ndarray, Qc: np.ndarray,
-              dt: float) -> None:
+def _sandwich(X: np.ndarray, A: np.ndarray, M: np.ndarray, pattern: np.ndarray, Qc: np.ndarray, dt: float) -> None:
     """X ← Φ X Φᵀ + Qd in place. Qd = (Φ Q_c Φᵀ + Q_c)Δt/2 (eq. 3.9) with Q_c diagonal, so
     Φ X Φᵀ + Qd = Φ (X + Q_cΔt/2) Φᵀ + Q_cΔt/2 (``A``: work array)."""
     n = X.shape[0]
     for i in range(n):
         X[i, i] += 0.5 * dt * Qc[i, i]
-    _phi_times_into(A, M, cols, cnt, X)
-    _times_phi_t_into(X, A, M, cols, cnt)
+    _phi_times_into(A, M, pattern, X)
+    _times_phi_t_into(X, A, M, pattern)
     for i in range(n):
         X[i, i] += 0.5 * dt * Qc[i, i]
 
@@ -165,22 +167,23 @@ def _sandwich(X: np.ndarray, A: np.ndarray, M: np.ndarray, cols: np.ndarray, cnt
 def _propagate_cov(P: np.ndarray, scratch: tuple, off: np.ndarray, nav: np.ndarray, acc: np.ndarray, dt: float,
                    proc: np.ndarray, phi_acc: np.ndarray, q_acc: np.ndarray) -> None:
     """P ← Φ P Φᵀ + Qd over one covariance step (eqs. 3.7, 3.9; :func:`process.discretize`) with the
-    products over the nonzeros of M = Φ − I. When n×n (else 0×0 arrays): Φ also accumulated into
+    products over the entries of M = Φ − I the layout can make nonzero (the same sums as over its
+    nonzeros: the others add exact zeros). When n×n (else 0×0 arrays): Φ also accumulated into
     ``phi_acc`` (the smoother's transition between nodes) and ``q_acc`` ← Φ q_acc Φᵀ + Qd, the
     process noise accumulated since it was zero (the UKF's step noise), on the same Φ and Qd.
     ``scratch``: :func:`_cov_scratch`."""
-    F, Qc, M, A, cols, cnt, rates = scratch
+    F, Qc, M, A, pattern, r_e, C_b_e, w_b, f_b = scratch
     n = P.shape[0]
-    for i in range(6):
-        rates[i] = acc[i] / dt
-    error_dynamics(F, Qc, off, nav[0:3], quat_to_dcm(nav[6:10]), rates[3:6], rates[0:3], proc)
-    transition_offset_into(M, F, dt, cols, cnt)
-    nonzero_columns(M, cols, cnt)
-    _sandwich(P, A, M, cols, cnt, Qc, dt)
+    for i in range(3):
+        r_e[i], w_b[i], f_b[i] = nav[i], acc[i] / dt, acc[3 + i] / dt
+    quat_to_dcm_into(C_b_e, nav, 6)
+    error_dynamics(F, Qc, off, r_e, C_b_e, f_b, w_b, proc)
+    transition_offset_into(M, F, dt, pattern)
+    _sandwich(P, A, M, pattern, Qc, dt)
     if q_acc.shape[0] == n:
-        _sandwich(q_acc, A, M, cols, cnt, Qc, dt)
+        _sandwich(q_acc, A, M, pattern, Qc, dt)
     if phi_acc.shape[0] == n:
-        _phi_times_into(A, M, cols, cnt, phi_acc)
+        _phi_times_into(A, M, pattern, phi_acc)
         phi_acc[:, :] = A
     acc[:] = 0.0
 
@@ -199,7 +202,7 @@ def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float
     the rows, sets ``cur[C_OUT]`` to 0 and calls again with the same ``t_stop`` — the same result as
     one call (the pending covariance step waits in ``cur[C_COV_DT]`` and ``acc``)."""
     n = P.shape[0]
-    scratch = _cov_scratch(n)
+    scratch = _cov_scratch(n, off, proc)
     work = np.empty(6)
     k = int(cur[C_K])
     n_samples = t.shape[0]

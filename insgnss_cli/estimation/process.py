@@ -190,36 +190,62 @@ def error_dynamics(F: np.ndarray, Qc: np.ndarray, off: np.ndarray, r_e: np.ndarr
 
 
 @njit(cache=True)
-def nonzero_columns(M: np.ndarray, cols: np.ndarray, cnt: np.ndarray) -> None:
-    """Columns of the nonzeros of each row i of M into cols[i, :cnt[i]]."""
-    for i in range(M.shape[0]):
+def sparsity_pattern(F: np.ndarray) -> np.ndarray:
+    """Where F and M = FΔt + (FΔt)²/2 can be nonzero, from the nonzeros of F: (2, n, n + 1), row i of
+    F in ``pattern[0, i]`` and of M in ``pattern[1, i]`` as (count, ascending columns…)."""
+    n = F.shape[0]
+    pattern = np.zeros((2, n, n + 1), np.int64)
+    for i in range(n):
         c = 0
-        for j in range(M.shape[1]):  # branch-free: write always, advance on a nonzero
-            cols[i, c] = j
-            c += M[i, j] != 0.0
-        cnt[i] = c
+        for j in range(n):
+            if F[i, j] != 0.0:  # (NaN ≠ 0: an entry :func:`structural_pattern` marks)
+                c += 1
+                pattern[0, i, c] = j
+        pattern[0, i, 0] = c
+    reach = np.zeros(n, np.bool_)
+    for i in range(n):  # M_ij ≠ 0 only where F_ij ≠ 0 or F_ik F_kj ≠ 0 for some k
+        reach[:] = False
+        for t in range(pattern[0, i, 0]):
+            k = pattern[0, i, 1 + t]
+            reach[k] = True
+            for u in range(pattern[0, k, 0]):
+                reach[pattern[0, k, 1 + u]] = True
+        c = 0
+        for j in range(n):
+            if reach[j]:
+                c += 1
+                pattern[1, i, c] = j
+        pattern[1, i, 0] = c
+    return pattern
 
 
 @njit(cache=True)
-def transition_offset_into(M: np.ndarray, F: np.ndarray, dt: float, cols: np.ndarray, cnt: np.ndarray) -> None:
-    """M = Φ − I = FΔt + (FΔt)²/2 (eq. 3.7) into M (n×n); the product over the nonzeros of F
-    only (most of F is zero: :func:`error_dynamics`), which are left in ``cols``, ``cnt``
-    (:func:`nonzero_columns`, n×n and n integers)."""
+def structural_pattern(off: np.ndarray, p: np.ndarray, n: int) -> np.ndarray:
+    """:func:`sparsity_pattern` of every F the layout ``off`` can have with the process parameters
+    ``p``: :func:`error_dynamics` of a NaN state, so every entry it computes from the state is NaN
+    (never a zero by chance: a heading of exactly 0 at the start, a level IMU), and the entries it
+    sets from constants and ``p`` alone are what they are in every step."""
+    F, Qc = np.zeros((n, n)), np.zeros((n, n))
+    nan3 = np.full(3, np.nan)
+    error_dynamics(F, Qc, off, nan3, np.full((3, 3), np.nan), nan3, nan3, p)
+    return sparsity_pattern(F)
+
+
+@njit(cache=True)
+def transition_offset_into(M: np.ndarray, F: np.ndarray, dt: float, pattern: np.ndarray) -> None:
+    """M = Φ − I = FΔt + (FΔt)²/2 (eq. 3.7) into M (n×n) over the entries ``pattern`` allows
+    (:func:`sparsity_pattern`); M's other entries are left as they are (zero: M starts zeroed)."""
     n = F.shape[0]
-    for i in range(n):  # M = FΔt and the nonzeros of F (:func:`nonzero_columns`) in one pass
-        c = 0
-        for j in range(n):
-            f = F[i, j]
-            M[i, j] = f * dt
-            cols[i, c] = j
-            c += f != 0.0
-        cnt[i] = c
     for i in range(n):
-        for t in range(cnt[i]):
-            k = cols[i, t]
+        for t in range(pattern[1, i, 0]):
+            j = pattern[1, i, 1 + t]
+            M[i, j] = F[i, j] * dt
+    for i in range(n):
+        for t in range(pattern[0, i, 0]):
+            k = pattern[0, i, 1 + t]
             c = 0.5 * (F[i, k] * dt) * dt  # (FΔt)²/2 = Σ_k ½ F_ik Δt · F_kj Δt
-            for u in range(cnt[k]):
-                j = cols[k, u]
+            for u in range(pattern[0, k, 0]):
+                j = pattern[0, k, 1 + u]
                 M[i, j] += c * F[k, j]
 
 
@@ -227,8 +253,8 @@ def transition_offset_into(M: np.ndarray, F: np.ndarray, dt: float, cols: np.nda
 def discretize(F: np.ndarray, Qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Φ = I + FΔt + (FΔt)²/2 (eq. 3.7) and Qd = (Φ Q_c Φᵀ + Q_c)Δt/2 (eq. 3.9, trapezoidal)."""
     n = F.shape[0]
-    Phi = np.empty((n, n))
-    transition_offset_into(Phi, F, dt, np.empty((n, n), np.int64), np.empty(n, np.int64))
+    Phi = np.zeros((n, n))
+    transition_offset_into(Phi, F, dt, sparsity_pattern(F))
     for i in range(n):
         Phi[i, i] += 1.0
     # Q_c is diagonal (error_dynamics fills only the diagonal): Φ Q_c Φᵀ = (Φ · diag q) Φᵀ

@@ -87,20 +87,29 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def quat_to_dcm_into(C: np.ndarray, q: np.ndarray, i0: int) -> None:
+    """The DCM of the unit quaternion q[i0 : i0 + 4] into the 3×3 ``C`` (``q_b_e`` -> ``C_b_e``):
+    scalars only, for hot loops (no temporary, no array view)."""
+    w, x, y, z = q[i0], q[i0 + 1], q[i0 + 2], q[i0 + 3]
+    C[0, 0] = w * w + x * x - y * y - z * z
+    C[0, 1] = 2.0 * (x * y - w * z)
+    C[0, 2] = 2.0 * (x * z + w * y)
+    C[1, 0] = 2.0 * (x * y + w * z)
+    C[1, 1] = w * w - x * x + y * y - z * z
+    C[1, 2] = 2.0 * (y * z - w * x)
+    C[2, 0] = 2.0 * (x * z - w * y)
+    C[2, 1] = 2.0 * (y * z + w * x)
+    C[2, 2] = w * w - x * x - y * y + z * z
+
+
+@njit(cache=True)
 def quat_to_dcm(q: np.ndarray) -> np.ndarray:
-    """DCM (..., 3, 3) of unit quaternion ``q`` (``q_b_e`` -> ``C_b_e``)."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    C = np.empty(q.shape[:-1] + (3, 3))
-    C[..., 0, 0] = w * w + x * x - y * y - z * z
-    C[..., 0, 1] = 2.0 * (x * y - w * z)
-    C[..., 0, 2] = 2.0 * (x * z + w * y)
-    C[..., 1, 0] = 2.0 * (x * y + w * z)
-    C[..., 1, 1] = w * w - x * x + y * y - z * z
-    C[..., 1, 2] = 2.0 * (y * z - w * x)
-    C[..., 2, 0] = 2.0 * (x * z - w * y)
-    C[..., 2, 1] = 2.0 * (y * z + w * x)
-    C[..., 2, 2] = w * w - x * x - y * y + z * z
-    return C
+    """DCM (..., 3, 3) of unit quaternion ``q`` (``q_b_e`` -> ``C_b_e``): :func:`quat_to_dcm_into` per row."""
+    rows = np.ascontiguousarray(q).reshape((-1, 4))
+    C = np.empty((rows.shape[0], 3, 3))
+    for m in range(rows.shape[0]):
+        quat_to_dcm_into(C[m], rows[m], 0)
+    return C.reshape(q.shape[:-1] + (3, 3))
 
 
 @njit(cache=True)
