@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from insgnss_cli.estimation import kernels
-from insgnss_cli.estimation.process import ProcessNoise, discretize, process_matrices
+from insgnss_cli.estimation.process import (
+    ProcessNoise,
+    discretize,
+    process_matrices,
+    sparsity_pattern,
+    structural_pattern,
+)
 from insgnss_cli.estimation.states import MISALIGNMENT_PAIRS, layout
 from insgnss_cli.nav import earth, strapdown
 from insgnss_cli.nav.frames import euler_to_q_b_e, quat_to_dcm
@@ -82,6 +88,34 @@ def test_discretize_matches_the_dense_taylor_series(states, coupling, kw):
     Phi, Qd = discretize(F, Qc, dt)
     np.testing.assert_allclose(Phi, Phi_ref, rtol=0, atol=1e-15)
     _assert_cov_close(Qd, Qd_ref, 1e-13)
+
+
+def _entries(pattern: np.ndarray, which: int) -> set[tuple[int, int]]:
+    return {(i, int(j)) for i in range(pattern.shape[1]) for j in pattern[which, i, 1 : 1 + pattern[which, i, 0]]}
+
+
+@pytest.mark.parametrize(("states", "coupling", "kw"), LAYOUTS, ids=_ids(LAYOUTS))
+def test_structural_pattern_holds_every_nonzero_of_F_and_Phi(states, coupling, kw):
+    """The layout's structural pattern (NaN state) covers the nonzeros of F and of Φ − I for random
+    states and for a degenerate one (level, heading 0, at rest on the equator: zeros by chance),
+    and is no wider than the generic state's: the products skip nothing and add little."""
+    L = layout(states, coupling, **kw)
+    rng = np.random.default_rng(11 * L.n)
+    off, proc = L.offsets(), NOISE.params()
+    structural = structural_pattern(off, proc, L.n)
+    q_level = euler_to_q_b_e(0.0, 0.0, 0.0, 0.0, 0.0)
+    level = np.concatenate((earth.geodetic_to_ecef(0.0, 0.0, 0.0), np.zeros(3), q_level))
+    cases = [(_nav(rng), rng.normal(0.0, 2.0, 3), rng.normal(0.0, 0.3, 3)) for _ in range(3)]
+    cases.append((level, np.array([0.0, 0.0, 9.8]), np.zeros(3)))
+    patterns = []
+    for nav, f_b, w_b in cases:
+        F, _ = process_matrices(L, NOISE, nav[0:3], quat_to_dcm(nav[6:10]), f_b, w_b)
+        Phi, _ = discretize(F, np.zeros((L.n, L.n)), COV_DT)
+        nonzero_M = {(int(i), int(j)) for i, j in zip(*np.nonzero(Phi - np.eye(L.n)), strict=True)}
+        patterns.append(sparsity_pattern(F))
+        assert _entries(patterns[-1], 0) <= _entries(structural, 0)
+        assert nonzero_M <= _entries(structural, 1)
+    assert _entries(structural, 1) == _entries(patterns[0], 1)  # a random state: every entry nonzero
 
 
 @pytest.mark.parametrize(("states", "coupling", "kw"), LAYOUTS, ids=_ids(LAYOUTS))
