@@ -7,7 +7,6 @@ The loop itself is Python over measurement epochs (1–10 Hz); everything at the
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -125,7 +124,7 @@ def filter_loop(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initi
     handed = 0  # rows handed on to ``rows``
     off = layout.offsets()
     consider = layout.consider_mask()  # Schmidt–Kalman consider states (never estimated)
-    rec: dict[str, list] = {k: [] for k in ("t", "kind", "prn", "value", "sigma", "normalized", "accepted")}
+    log = InnovationLog()
     sat_t, sat_n = [], []
     tested = rejected = forced = streak = updates = rows_rejected = 0
     clock = np.zeros(2) if clock0 is None else np.asarray(clock0, dtype=float).copy()
@@ -272,7 +271,7 @@ def filter_loop(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initi
             if streak >= s.gate_max_rejections:
                 keep[:], forced = True, forced + 1
             if not keep.all():
-                _record(rec, ep.t, inn.subset(~keep), False, nav)
+                log.add(ep.t, inn.subset(~keep), False, nav)
                 rows_rejected += int((~keep).sum())
                 inn = inn.subset(keep)
             if not len(inn.z):
@@ -286,7 +285,7 @@ def filter_loop(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initi
         nav_prior = nav.copy()  # the innovations are rotated to ENU at the predicted position
         res = apply(inn, Pu, c, gate)
         tested += 1
-        _record(rec, ep.t, inn, res.accepted, nav_prior)
+        log.add(ep.t, inn, res.accepted, nav_prior)
         kinds = inn.kinds
         if res.accepted:
             if "clk" in layout:
@@ -345,7 +344,7 @@ def filter_loop(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initi
         hand_on_rows()
     m = handed + int(cur[kernels.C_OUT])
     n_sats = satellites_per_row(t_rows[:m], np.asarray(sat_t, dtype=float), np.asarray(sat_n, dtype=int))
-    innov = {k: np.asarray(v) for k, v in rec.items()}
+    innov = log.columns()
     counts = {"tested": tested, "rejected": rejected, "forced_after_streak": forced, "rows_rejected": rows_rejected,
               "ukf_cholesky_repairs": sigma.repairs if sigma else 0,
               "ukf_narrowed_draws": sigma.narrowed if sigma else 0}
@@ -395,24 +394,51 @@ def _record_layout(kinds: tuple[str, ...]) -> tuple[list[str], list[int], tuple[
     return names, prns, tuple(triplets)
 
 
-def _record(rec: dict, t: float, inn: Innovation, accepted: bool, nav: np.ndarray) -> None:
-    """Keep the innovations; position/velocity triplets are stored in local ENU for reading."""
-    S, z = inn.S, inn.z
-    names, prns, triplets = _record_layout(tuple(inn.kinds))
-    n = len(names)
-    v, var = np.array(z, dtype=float), S.diagonal().copy()  # rows as they are, triplets rotated below
-    if triplets:  # ECEF -> ENU at the state's position
-        lat, lon, _ = ecef_to_geodetic(nav[0:3])
-        C = C_e_l(float(lat), float(lon))
+class InnovationLog:
+    """The innovations of a run as they come (z, the variances diag S, the 3×3 blocks of S of the
+    position/velocity triplets and the state's position), made into the log's columns once, at the
+    end: the triplets are stored in local ENU at the state's position, rotated all at once."""
+
+    def __init__(self) -> None:
+        self.t: list[np.ndarray] = []
+        self.names: list[str] = []
+        self.prns: list[int] = []
+        self.values: list[np.ndarray] = []
+        self.var: list[np.ndarray] = []
+        self.accepted: list[np.ndarray] = []
+        self.rows = 0  # log rows so far
+        self.triplet_rows: list[int] = []  # the first log row of each triplet
+        self.triplet_S: list[np.ndarray] = []
+        self.triplet_r_e: list[np.ndarray] = []
+
+    def add(self, t: float, inn: Innovation, accepted: bool, nav: np.ndarray) -> None:
+        names, prns, triplets = _record_layout(tuple(inn.kinds))
+        n = len(names)
+        self.t.append(np.full(n, t))
+        self.names += names
+        self.prns += prns
+        self.values.append(np.array(inn.z, dtype=float))
+        self.var.append(inn.S.diagonal().copy())
+        self.accepted.append(np.full(n, accepted))
         for i in triplets:
-            rows = slice(i, i + 3)
-            v[rows] = C @ z[rows]
-            var[rows] = np.einsum("ij,ij->i", C @ S[rows, rows], C)  # diag(C S Cᵀ)
-    values, sigmas = v.tolist(), np.sqrt(var).tolist()
-    rec["t"] += [t] * n
-    rec["kind"] += names
-    rec["prn"] += prns
-    rec["value"] += values
-    rec["sigma"] += sigmas
-    rec["normalized"] += [a / b if b > 0 else math.nan for a, b in zip(values, sigmas, strict=True)]
-    rec["accepted"] += [accepted] * n
+            self.triplet_rows.append(self.rows + i)
+            self.triplet_S.append(inn.S[i : i + 3, i : i + 3].copy())
+            self.triplet_r_e.append(nav[0:3].copy())
+        self.rows += n
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """t, kind, prn, value, sigma, normalized (value/σ; NaN where σ = 0), accepted."""
+        if not self.rows:
+            return {k: np.zeros(0) for k in ("t", "kind", "prn", "value", "sigma", "normalized", "accepted")}
+        value, var = np.concatenate(self.values), np.concatenate(self.var)
+        if self.triplet_rows:  # ECEF -> ENU at the state's position: v = C z, diag(C S Cᵀ)
+            lat, lon, _ = ecef_to_geodetic(np.array(self.triplet_r_e))
+            C = C_e_l(lat, lon)
+            rows = np.array(self.triplet_rows)[:, None] + np.arange(3)
+            value[rows] = (C @ value[rows][..., None])[..., 0]
+            var[rows] = np.einsum("kij,kij->ki", C @ np.array(self.triplet_S), C)
+        sigma = np.sqrt(var)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            normalized = np.where(sigma > 0, value / np.where(sigma > 0, sigma, 1.0), np.nan)
+        return {"t": np.concatenate(self.t), "kind": np.array(self.names), "prn": np.array(self.prns),
+                "value": value, "sigma": sigma, "normalized": normalized, "accepted": np.concatenate(self.accepted)}
