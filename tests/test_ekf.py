@@ -13,8 +13,8 @@ import pytest
 from conftest import ROOT, shared_file
 
 from insgnss_cli.config import load_config
-from insgnss_cli.errors import InputError
-from insgnss_cli.estimation.ekf import Innovation, apply_update, feedback
+from insgnss_cli.errors import FilterDivergence, InputError
+from insgnss_cli.estimation.ekf import Innovation, apply_update, check_health, feedback
 from insgnss_cli.estimation.kernels import _compensate
 from insgnss_cli.estimation.measurements.lc import LcMeasurement, lc_epochs, lc_model, lc_prediction
 from insgnss_cli.estimation.measurements.nhc import nhc_model
@@ -368,3 +368,24 @@ def test_every_shipped_config_validates(config):
         return
     cfg, _ = load_config(config)
     assert cfg.filter.states in (15, 17, 27, 29)
+
+
+def test_check_health_names_the_first_bad_block_and_the_runaway_position():
+    """Healthy passes; a NaN or negative variance names its block (the first one), a NaN state and a
+    position σ beyond the limit say so, each with the epoch."""
+    L = layout(27, "lc")
+    P, nav = np.eye(L.n) * 4.0, np.r_[geodetic_to_ecef(0.5, 0.1, 10.0), np.zeros(3), 1.0, 0.0, 0.0, 0.0]
+    check_health(P, nav, L, 1.0, 3.0)  # σ = 2 m ≤ 3 m
+    with pytest.raises(FilterDivergence, match=r"position σ ran away to 2 m"):
+        check_health(P, nav, L, 1.0, 1.5)
+    for index, block in ((L["bg"].start + 1, "bg"), (L["att"].start, "att")):
+        bad = P.copy()
+        bad[index, index] = np.nan if block == "bg" else -1e-9
+        bad[L["sa"].start, L["sa"].start] = np.inf  # a later bad block is not the one named
+        with pytest.raises(FilterDivergence, match=f"block {block}") as info:
+            check_health(bad, nav, L, 12.5, 1e9)
+        assert info.value.where == "t = 12.500 s"
+    broken = nav.copy()
+    broken[4] = np.nan
+    with pytest.raises(FilterDivergence, match="not finite"):
+        check_health(P, broken, L, 1.0, 1e9)

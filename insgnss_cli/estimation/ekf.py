@@ -63,17 +63,22 @@ class Innovation:
     H: np.ndarray | None = None
     Pxz: np.ndarray | None = None
     H_b: np.ndarray | None = None  # UKF: the rows' columns on appended states (linear in them; estimation.appended)
+    G: np.ndarray | None = None  # EKF: H P of the P the innovation was made of (:meth:`linear`; the gain's G)
 
     @classmethod
     def linear(cls, P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.ndarray, kinds: list[str]) -> Innovation:
-        S = H @ P @ H.T + R
-        return cls(z, 0.5 * (S + S.T), R, kinds, H=H)
+        """z with S = H P Hᵀ + R (symmetrized) and G = H P, which :func:`apply_update` of the same P
+        uses (P must not change in between)."""
+        H = np.ascontiguousarray(H, dtype=np.float64)
+        R = np.ascontiguousarray(R, dtype=np.float64)
+        G, S = _project(np.ascontiguousarray(P, dtype=np.float64), H, R)
+        return cls(z, S, R, kinds, H=H, G=G)
 
     def subset(self, rows: np.ndarray) -> Innovation:
         kinds = [k for k, keep in zip(self.kinds, rows, strict=True) if keep]
         return Innovation(self.z[rows], self.S[np.ix_(rows, rows)], self.R[np.ix_(rows, rows)], kinds,
                           None if self.H is None else self.H[rows], None if self.Pxz is None else self.Pxz[:, rows],
-                          None if self.H_b is None else self.H_b[rows])
+                          None if self.H_b is None else self.H_b[rows], None if self.G is None else self.G[rows])
 
     def joint(self, P: np.ndarray, P_joint: np.ndarray) -> Innovation:
         """This unscented innovation (of the INS states' covariance P) as a linear one on the joint
@@ -134,6 +139,93 @@ def _cholesky_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
     return _solve_lower(L, _solve_lower(L, B), True), True
 
 
+@njit(cache=True)
+def _project(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(G, S): G = H P over the nonzeros of H (m, n) and S = ½(X + Xᵀ) for X = G Hᵀ + R (eq. 3.10)."""
+    m, n = H.shape
+    G = np.zeros((m, n))
+    for r in range(m):
+        for k in range(n):
+            h = H[r, k]
+            if h != 0.0:
+                for j in range(n):
+                    G[r, j] += h * P[k, j]
+    X = np.empty((m, m))
+    for r in range(m):
+        for c in range(m):
+            v = R[r, c]
+            for k in range(n):
+                v += G[r, k] * H[c, k]
+            X[r, c] = v
+    S = np.empty((m, m))
+    for r in range(m):
+        for c in range(m):
+            S[r, c] = 0.5 * (X[r, c] + X[c, r])
+    return G, S
+
+
+@njit(cache=True)
+def _update_core(P: np.ndarray, S: np.ndarray, z: np.ndarray, G: np.ndarray, H: np.ndarray, Y: np.ndarray,
+                 gate: float, consider: np.ndarray) -> tuple[int, float, np.ndarray]:
+    """The update of :func:`apply_update` with P changed in place: (status, NIS, δx) with status
+    0 (S not positive definite), 1 (gated: NIS > ``gate`` ≥ 0), 2 (applied). EKF: ``H`` (m, n) and
+    Y = R; UKF: ``H`` 0×0, G = −Pxzᵀ and Y = S. ``consider``: n flags, or none (length 0)."""
+    m, n = G.shape
+    dx = np.zeros(n)
+    L, ok = _cholesky(S)
+    if not ok:
+        return 0, math.inf, dx
+    W = np.empty((m, n + 1))  # L⁻¹ [z | G]: the NIS and the gain from one solve
+    for r in range(m):
+        W[r, 0] = z[r]
+        for j in range(n):
+            W[r, 1 + j] = G[r, j]
+    W = _solve_lower(L, W, False)
+    nis = 0.0
+    for r in range(m):
+        nis += W[r, 0] * W[r, 0]
+    if gate >= 0.0 and nis > gate:
+        return 1, nis, dx
+    Kt = _solve_lower(L, W[:, 1:], True)  # Kᵀ = S⁻¹ G (m, n)
+    if consider.shape[0]:
+        for j in range(n):
+            if consider[j]:
+                for r in range(m):
+                    Kt[r, j] = 0.0
+    B = P.copy()  # B = P − K G
+    for i in range(n):
+        for r in range(m):
+            k = Kt[r, i]
+            for j in range(n):
+                B[i, j] -= k * G[r, j]
+    C = np.empty((n, m))  # EKF: B Hᵀ − K R; UKF: Gᵀ − K S
+    for i in range(n):
+        for c in range(m):
+            v = 0.0
+            if H.shape[0]:
+                for k in range(n):
+                    v += B[i, k] * H[c, k]
+            else:
+                v = G[c, i]
+            for r in range(m):
+                v -= Kt[r, i] * Y[r, c]
+            C[i, c] = v
+    for i in range(n):  # P = B − C Kᵀ, symmetrized
+        for r in range(m):
+            c = C[i, r]
+            for j in range(n):
+                B[i, j] -= c * Kt[r, j]
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = 0.5 * (B[i, j] + B[j, i])
+    for i in range(n):
+        v = 0.0
+        for r in range(m):
+            v += Kt[r, i] * z[r]
+        dx[i] = v
+    return 2, nis, dx
+
+
 PINV_RCOND = 1e-12  # eigenvalues of the unit-diagonal covariance below this × the largest count as zero
 
 
@@ -179,6 +271,10 @@ def psd_pinv_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return X
 
 
+_NO_H = np.zeros((0, 0))  # the UKF form of :func:`_update_core`
+_NO_CONSIDER = np.zeros(0, np.bool_)
+
+
 def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,
                  consider: np.ndarray | None = None) -> UpdateResult:
     """Kalman update (eqs 3.10–3.12; UKF eqs 3.37–3.40): gate on zᵀS⁻¹z, then P in place.
@@ -193,24 +289,17 @@ def apply_update(P: np.ndarray, inn: Innovation, gate: float | None,
     The result, symmetric in exact arithmetic, is symmetrized. ``consider`` (bool mask, n) marks
     consider states (Schmidt–Kalman): their gain rows are set to zero; both forms hold for any gain.
     """
-    S = inn.S
-    L, ok = _cholesky(np.ascontiguousarray(S, dtype=np.float64))
-    if not ok:
-        return UpdateResult(np.zeros(P.shape[0]), False, float("inf"), S)
-    G = inn.H @ P if inn.H is not None else -inn.Pxz.T
-    W = _solve_lower(L, np.column_stack((inn.z, G)))  # L⁻¹ [z | G]: the NIS and the gain from one solve
-    w = W[:, 0]
-    nis = float(w @ w)
-    if gate is not None and nis > gate:
-        return UpdateResult(np.zeros(P.shape[0]), False, nis, S)
-    Kt = _solve_lower(L, W[:, 1:], transposed=True)  # Kᵀ = S⁻¹ G (m, n)
-    if consider is not None:
-        Kt[:, consider] = 0.0
-    B = P - Kt.T @ G
-    C = B @ inn.H.T - Kt.T @ inn.R if inn.H is not None else G.T - Kt.T @ S
-    P[:, :] = B - C @ Kt
-    P[:, :] = 0.5 * (P + P.T)
-    return UpdateResult(Kt.T @ inn.z, True, nis, S)
+    S = np.ascontiguousarray(inn.S, dtype=np.float64)
+    if inn.H is not None:
+        H = np.ascontiguousarray(inn.H, dtype=np.float64)
+        G = inn.G if inn.G is not None else H @ P
+        Y = np.ascontiguousarray(inn.R, dtype=np.float64)
+    else:
+        H, G, Y = _NO_H, np.ascontiguousarray(-inn.Pxz.T), S
+    z = np.ascontiguousarray(inn.z, dtype=np.float64)
+    status, nis, dx = _update_core(P, S, z, G, H, Y, -1.0 if gate is None else float(gate),
+                                   _NO_CONSIDER if consider is None else consider)
+    return UpdateResult(dx, status == 2, nis, inn.S)
 
 
 def kalman_update(P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.ndarray, gate: float | None) -> UpdateResult:
@@ -294,15 +383,31 @@ def error_between(nav: np.ndarray, sens: np.ndarray, nav_true: np.ndarray, sens_
     return dx
 
 
+@njit(cache=True)
+def _first_problem(P: np.ndarray, nav: np.ndarray, i_pos: int) -> tuple[int, float]:
+    """(code, value) of :func:`check_health`: (0, largest position variance) when healthy, (1, index)
+    for the first variance that is negative, infinite or NaN, (2, 0) for a non-finite state."""
+    worst = 0.0
+    for i in range(P.shape[0]):
+        d = P[i, i]
+        if not (d >= 0.0 and d < math.inf):
+            return 1, float(i)
+        if i_pos <= i < i_pos + 3 and d > worst:
+            worst = d
+    for i in range(nav.shape[0]):
+        if not math.isfinite(nav[i]):
+            return 2, 0.0
+    return 0, worst
+
+
 def check_health(P: np.ndarray, nav: np.ndarray, layout: StateLayout, t_rel: float, max_pos_sigma_m: float) -> None:
     """Stop with one line naming the epoch and block when the filter has diverged."""
-    d = P.diagonal()
-    if not (d.min() >= 0.0 and d.max() < math.inf):  # some variance negative, infinite or NaN
-        bad = np.flatnonzero(~np.isfinite(d) | (d < 0))
-        raise FilterDivergence(f"covariance lost positive definiteness in block {layout.block_of(int(bad[0]))}",
+    code, value = _first_problem(P, nav, layout.offset("pos"))
+    if code == 1:
+        raise FilterDivergence(f"covariance lost positive definiteness in block {layout.block_of(int(value))}",
                                f"t = {t_rel:.3f} s")
-    if not np.isfinite(nav).all():
+    if code == 2:
         raise FilterDivergence("navigation state is not finite (NaN)", f"t = {t_rel:.3f} s")
-    sig = math.sqrt(d[layout["pos"]].max())
+    sig = math.sqrt(value)
     if sig > max_pos_sigma_m:
         raise FilterDivergence(f"position σ ran away to {sig:.3g} m (block pos)", f"t = {t_rel:.3f} s")
