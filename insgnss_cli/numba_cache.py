@@ -35,17 +35,17 @@ def sources_key() -> str:
     return h.hexdigest()[:16]
 
 
-def cache_root() -> Path:
-    """``$XDG_CACHE_HOME/insgnss/numba`` (default ``~/.cache``), or the temporary folder when that
-    cannot be written."""
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "insgnss" / "numba"
+def cache_root(kind: str = "numba") -> Path:
+    """``$XDG_CACHE_HOME/insgnss/<kind>`` (default ``~/.cache``), or a folder in the temporary one
+    when that cannot be written: compiled kernels (``numba``), compiled report templates."""
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "insgnss" / kind
     try:
         base.mkdir(parents=True, exist_ok=True)
         if os.access(base, os.W_OK):
             return base
     except OSError:
         pass
-    return Path(tempfile.gettempdir()) / f"insgnss-numba-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
+    return Path(tempfile.gettempdir()) / f"insgnss-{kind}-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
 
 
 OWNED: list[Path] = []  # the folder configure() chose (empty when the user set NUMBA_CACHE_DIR)

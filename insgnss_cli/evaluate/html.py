@@ -20,6 +20,7 @@ in a temporary folder (``.<name>.part-<pid>``) names the folder it becomes.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -141,11 +142,21 @@ def _load_json(path: Path) -> dict:
 
 
 def _environment():
+    """The templates' environment; their compiled code is kept in the user's cache (jinja checks
+    each entry against the template's source), so a run does not compile them again."""
     import jinja2
 
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=True,
-                             undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
-    return env
+    from insgnss_cli.numba_cache import cache_root
+
+    folder = cache_root("templates")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        compiled = jinja2.FileSystemBytecodeCache(str(folder)) if os.access(folder, os.W_OK) else None
+    except OSError:
+        compiled = None
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=True,
+                              undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
+                              bytecode_cache=compiled)
 
 
 def detect_kind(run_dir: Path) -> str:
