@@ -15,125 +15,229 @@ PAR_LEVER, PAR_DT of each candidate state):
   r̂_a ← r̂_a − v̂_a τ̂ and v̂_a ← v̂_a − â_a τ̂ (first order), with the antenna acceleration
   â_a = Ĉ f̂ + g − 2Ω_ie v̂ + Ĉ(ω̂×(ω̂×l)) − 2Ω_ie Ĉ(ω̂×l) + Ω_ieΩ_ie Ĉl (the derivative of eq. 4.2
   without the angular-acceleration term); columns −v̂_a (position) and −â_a (velocity).
+
+One compiled kernel (:func:`antenna_into`) serves one state with its Jacobian and a batch of
+candidates (the UKF's sigma points) without; the functions below it are its Python faces. A state
+is packed as ``x_a`` = [r̂_a, v̂_a] (6,), the Jacobian as H (6, n): rows ∂r̂_a/∂δx, then ∂v̂_a/∂δx.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+from numba import njit
+from numba.core import types
+from numba.extending import intrinsic
 
-from insgnss_cli.estimation.states import PAR_DT, PAR_LEVER, SENS_PARAMS, StateLayout
-from insgnss_cli.nav.earth import OMEGA_IE_E, gravity_ecef
-from insgnss_cli.nav.frames import cross, quat_to_dcm, skew
+from insgnss_cli.estimation.states import (
+    BLOCK_NAMES,
+    I_ATT,
+    I_BA,
+    I_BA_TON,
+    I_BG,
+    I_BG_TON,
+    I_DT,
+    I_LEVER,
+    I_POS,
+    I_SG,
+    I_VEL,
+    PAR_DT,
+    PAR_LEVER,
+    SENS_PARAMS,
+    StateLayout,
+)
+from insgnss_cli.nav.earth import OMEGA_IE_E, gravity_ecef_xyz
+from insgnss_cli.nav.frames import quat_to_dcm, skew
 
-I3 = np.eye(3)
 OMEGA_IE_SKEW = skew(OMEGA_IE_E)  # [Ω_ie×]: Ω_ie x = ω_ie × x
+_NO_SENS = np.zeros((1, 0))  # no sensor/parameter vector: the configured lever arm, no time offset
+_NO_OFFSETS = np.full(len(BLOCK_NAMES), -1, dtype=np.int64)  # no layout (no Jacobian wanted)
+_NO_F = np.zeros(3)  # no specific force (only a time offset needs it)
 
 
-@dataclass(frozen=True)
-class Antenna:
-    """Antenna position/velocity predicted from INS state(s) (eqs 4.1, 4.2), with the terms the
-    Jacobians need; arrays carry the candidates' leading axis when several states are given."""
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a·b + c rounded once (the hardware FMA)."""
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
 
-    r_e: np.ndarray
-    v_e: np.ndarray
-    C: np.ndarray  # Ĉ_b^e
-    Cl: np.ndarray  # Ĉ l
-    a: np.ndarray  # Ĉ (ω̂ × l)
-    lever: np.ndarray | None = None  # the lever arm used (configured + estimated), body
-    v_a: np.ndarray | None = None  # antenna velocity before the time-offset shift
-    acc: np.ndarray | None = None  # antenna acceleration (with a time offset only)
-    tau: np.ndarray | None = None  # the time offset applied (with a time offset only)
-    f_acc: np.ndarray | None = None  # f̂ + ω̂×(ω̂×l), body (with a time offset only)
+    return types.float64(types.float64, types.float64, types.float64), codegen
 
 
-def _rotate(C: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """C x over the last axes: one DCM (3, 3) or one per state (M, 3, 3), one vector (3,) or one per state."""
-    return (C @ x[..., None])[..., 0]
+# 3-vectors are tuples in the kernels (no allocation per candidate). The 3 × 3 products round as
+# numpy's matmul does (OpenBLAS on x86-64: an FMA chain per element, dgemv over the columns 1, 0, 2,
+# dgemm over 0, 1, 2), so that the compiled model keeps the bits of the numpy formulation it
+# replaced (tests/test_antenna.py, the solution pins).
+@njit(cache=True)
+def _mv(A: np.ndarray, x: tuple) -> tuple:
+    """A x of a 3 × 3 matrix and a 3-vector."""
+    return (_fma(A[0, 2], x[2], _fma(A[0, 0], x[0], A[0, 1] * x[1])),
+            _fma(A[1, 2], x[2], _fma(A[1, 0], x[0], A[1, 1] * x[1])),
+            _fma(A[2, 2], x[2], _fma(A[2, 0], x[0], A[2, 1] * x[1])))
 
 
-def antenna_parameters(sens: np.ndarray | None, lever_b: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-    """(lever arm, time offset τ̂ or None) of one state's or many states' parameter vector: the
-    configured lever arm plus the estimated correction (states.PAR_LEVER, PAR_DT; zeros when a
-    parameter is not estimated). A short vector (no estimated parameters) gives (lever_b, None)."""
-    if sens is None or np.shape(sens)[-1] < SENS_PARAMS:
-        return np.asarray(lever_b, dtype=float), None
-    sens = np.asarray(sens, dtype=float)
-    return np.asarray(lever_b, dtype=float) + sens[..., PAR_LEVER : PAR_LEVER + 3], sens[..., PAR_DT]
+@njit(cache=True)
+def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A B of two 3 × 3 matrices."""
+    out = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = _fma(A[r, 2], B[2, c], _fma(A[r, 1], B[1, c], A[r, 0] * B[0, c]))
+    return out
 
 
-def antenna(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, tau: np.ndarray | float | None = None,
-            f_ib_b: np.ndarray | None = None) -> Antenna:
-    """r̂_a = r̂ + Ĉl, v̂_a = v̂ + Ĉ(ω̂×l) − Ω_ie Ĉl for one state (10,) or many (M, 10); ``lever_b``
-    (3,) or one per state (M, 3). With a time offset ``tau`` (scalar or (M,)) and the compensated
-    specific force ``f_ib_b`` both are moved back by τ (module docstring)."""
-    C = quat_to_dcm(navs[..., 6:10])
-    lever_b = np.asarray(lever_b, dtype=float)
-    Cl = _rotate(C, lever_b)
-    wl = cross(omega_ib_b, lever_b)
-    a = _rotate(C, wl)
-    om = OMEGA_IE_E
-    v = navs[..., 3:6] + a - cross(om, Cl)
-    r = navs[..., 0:3] + Cl
-    if tau is None:
-        return Antenna(r, v, C, Cl, a, lever_b, v)
-    if f_ib_b is None:
+@njit(cache=True)
+def _cross(a: tuple, b: tuple) -> tuple:
+    """a × b (frames.cross)."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True)
+def _add(a: tuple, b: tuple) -> tuple:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit(cache=True)
+def _sub(a: tuple, b: tuple) -> tuple:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@njit(cache=True)
+def _scale(s: float, a: tuple) -> tuple:
+    return (s * a[0], s * a[1], s * a[2])
+
+
+@njit(cache=True)
+def _skew(v: tuple) -> np.ndarray:
+    """[v×] (frames.skew of one vector)."""
+    return np.array(((0.0, -v[2], v[1]), (v[2], 0.0, -v[0]), (-v[1], v[0], 0.0)))
+
+
+@njit(cache=True)
+def _put(H: np.ndarray, r0: int, c0: int, M: np.ndarray) -> None:
+    """H[r0:r0+3, c0:c0+3] = M, when the block is present (c0 ≥ 0)."""
+    if c0 >= 0:
+        for r in range(3):
+            for c in range(3):
+                H[r0 + r, c0 + c] = M[r, c]
+
+
+_OMEGA = (float(OMEGA_IE_E[0]), float(OMEGA_IE_E[1]), float(OMEGA_IE_E[2]))
+
+
+@njit(cache=True)
+def antenna_into(navs: np.ndarray, omega_ib_b: np.ndarray, f_ib_b: np.ndarray, lever_b: np.ndarray,
+                 senss: np.ndarray, off: np.ndarray, x_a: np.ndarray, H: np.ndarray) -> None:
+    """[r̂_a, v̂_a] of every state ``navs`` (M, 10) into ``x_a`` (M, 6), and the Jacobian (6, n) of
+    the first K states into ``H`` (K, 6, n), K = 0 or 1, columns at the layout offsets ``off``
+    (states.StateLayout.offsets). ``senss`` (M, S): each state's sensor/parameter vector; with
+    S ≥ SENS_PARAMS its estimated lever arm and time offset τ̂ apply (the latter with the
+    compensated specific force ``f_ib_b``), else (S = 0 allowed) the configured ``lever_b``."""
+    wide = senss.shape[1] >= SENS_PARAMS
+    w = (omega_ib_b[0], omega_ib_b[1], omega_ib_b[2])
+    for i in range(navs.shape[0]):
+        C = quat_to_dcm(navs[i, 6:10])
+        lever = (lever_b[0], lever_b[1], lever_b[2])
+        if wide:
+            lever = _add(lever, (senss[i, PAR_LEVER], senss[i, PAR_LEVER + 1], senss[i, PAR_LEVER + 2]))
+        v_ins = (navs[i, 3], navs[i, 4], navs[i, 5])
+        Cl = _mv(C, lever)
+        wl = _cross(w, lever)
+        a = _mv(C, wl)
+        r_a = _add((navs[i, 0], navs[i, 1], navs[i, 2]), Cl)  # eq. 4.1
+        v_a = _sub(_add(v_ins, a), _cross(_OMEGA, Cl))  # eq. 4.2
+        tau, f_acc, acc = 0.0, v_a, v_a  # (no time offset: unused)
+        if wide:  # the antenna acceleration (module docstring) and the time-offset shift
+            tau = senss[i, PAR_DT]
+            f_acc = _add((f_ib_b[0], f_ib_b[1], f_ib_b[2]), _cross(w, wl))
+            acc = _add(_sub(_sub(_add(_mv(C, f_acc), gravity_ecef_xyz(navs[i, 0], navs[i, 1], navs[i, 2])),
+                                 _scale(2.0, _cross(_OMEGA, v_ins))), _scale(2.0, _cross(_OMEGA, a))),
+                       _cross(_OMEGA, _cross(_OMEGA, Cl)))
+            for k in range(3):
+                x_a[i, k] = r_a[k] - v_a[k] * tau
+                x_a[i, 3 + k] = v_a[k] - acc[k] * tau
+        else:
+            for k in range(3):
+                x_a[i, k] = r_a[k]
+                x_a[i, 3 + k] = v_a[k]
+        if i < H.shape[0]:
+            _jacobian_into(H[i], C, omega_ib_b, lever, Cl, a, wl, v_a, f_acc, acc, tau, wide, off)
+
+
+@njit(cache=True)
+def _jacobian_into(h: np.ndarray, C: np.ndarray, omega_ib_b: np.ndarray, lever: tuple, Cl: tuple, a: tuple,
+                   wl: tuple, v_a: tuple, f_acc: tuple, acc: tuple, tau: float, wide: bool, off: np.ndarray) -> None:
+    """∂[r̂_a, v̂_a]/∂δx (6, n) of one state into ``h`` from the terms of :func:`antenna_into`."""
+    Om = OMEGA_IE_SKEW
+    h[:, :] = 0.0
+    I3 = np.eye(3)
+    Cl_x, l_x = _skew(Cl), _skew(lever)
+    _put(h, 0, off[I_POS], I3)
+    _put(h, 0, off[I_ATT], -Cl_x)
+    _put(h, 3, off[I_VEL], I3)
+    _put(h, 3, off[I_ATT], -_skew(a) + _mm(Om, Cl_x))
+    gyro = _mm(-C, l_x)  # eq. 4.4
+    _put(h, 3, off[I_BG], gyro)
+    _put(h, 3, off[I_BG_TON], gyro)
+    _put(h, 3, off[I_SG], gyro * omega_ib_b)  # gyro diag(ω̂)
+    W = _skew((omega_ib_b[0], omega_ib_b[1], omega_ib_b[2]))
+    _put(h, 0, off[I_LEVER], C)  # l = configured + l̂: ∂r_a/∂l̂ = Ĉ, ∂v_a/∂l̂ = Ĉ[ω×] − Ω_ie Ĉ
+    _put(h, 3, off[I_LEVER], _mm(C, W) - _mm(Om, C))
+    if not wide:
+        return
+    if tau != 0.0:  # the shift's dependence on the other states, scaled by τ̂ (attitude: τ̂[(Ĉ f_acc)×])
+        J_acc = np.zeros((3, h.shape[1]))
+        _put(J_acc, 0, off[I_VEL], -2.0 * Om)
+        _put(J_acc, 0, off[I_ATT], -_skew(_mv(C, f_acc)))
+        # ∂/∂ω of Ĉ(ω×(ω×l)) − 2Ω_ie Ĉ(ω×l): Ĉ(−[(ω×l)×] − [ω×][l×]) + 2Ω_ie Ĉ[l×]
+        J_w = _mm(C, -_skew(wl) - _mm(W, l_x)) + _mm(_mm(2.0 * Om, C), l_x)
+        _put(J_acc, 0, off[I_BA], C)
+        _put(J_acc, 0, off[I_BA_TON], C)
+        _put(J_acc, 0, off[I_BG], J_w)
+        _put(J_acc, 0, off[I_BG_TON], J_w)
+        _put(J_acc, 0, off[I_LEVER], _mm(_mm(C, W), W) - _mm(_mm(2.0 * Om, C), W) + _mm(_mm(Om, Om), C))
+        h[0:3, :] = h[0:3, :] - tau * h[3:6, :]
+        h[3:6, :] = h[3:6, :] - tau * J_acc
+    dt = off[I_DT]
+    if dt >= 0:
+        for r in range(3):
+            h[r, dt] = -v_a[r]
+            h[3 + r, dt] = -acc[r]
+
+
+def _run(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, senss: np.ndarray | None,
+         f_ib_b: np.ndarray | None, off: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """:func:`antenna_into` on (M, 10) states; [r̂_a, v̂_a] (M, 6)."""
+    if senss is None:
+        senss = _NO_SENS
+    elif senss.shape[-1] >= SENS_PARAMS and f_ib_b is None:
         raise ValueError("a time offset needs the specific force")
-    v_ins = navs[..., 3:6]
-    f_acc = f_ib_b + cross(omega_ib_b, wl)
-    acc = (_rotate(C, f_acc) + gravity_ecef(navs[..., 0:3]) - 2.0 * cross(om, v_ins)
-           - 2.0 * cross(om, a) + cross(om, cross(om, Cl)))
-    tau = np.asarray(tau, dtype=float)
-    return Antenna(r - v * tau[..., None], v - acc * tau[..., None], C, Cl, a, lever_b, v, acc, tau, f_acc)
+    x_a = np.empty((navs.shape[0], 6))
+    antenna_into(navs, omega_ib_b, _NO_F if f_ib_b is None else f_ib_b, lever_b, senss, off, x_a, H)
+    return x_a
 
 
-def antenna_jacobians(ant: Antenna, omega_ib_b: np.ndarray, lever_b: np.ndarray,
-                      layout: StateLayout) -> tuple[np.ndarray, np.ndarray]:
-    """∂r̂_a/∂δx and ∂v̂_a/∂δx (3 × n) of one state (see the module docstring). ``lever_b``: the
-    lever arm used (configured + estimated)."""
-    Om, Cl_x, l_x = OMEGA_IE_SKEW, skew(ant.Cl), skew(lever_b)
-    H_pos = np.zeros((3, layout.n))
-    H_pos[:, layout["pos"]] = I3
-    H_pos[:, layout["att"]] = -Cl_x
-    H_vel = np.zeros((3, layout.n))
-    H_vel[:, layout["vel"]] = I3
-    H_vel[:, layout["att"]] = -skew(ant.a) + Om @ Cl_x
-    gyro = -ant.C @ l_x
-    H_vel[:, layout["bg"]] = gyro
-    if "bg_ton" in layout:
-        H_vel[:, layout["bg_ton"]] = gyro
-    if "sg" in layout:
-        H_vel[:, layout["sg"]] = gyro * omega_ib_b  # gyro @ diag(ω̂)
-    if "lever" in layout:  # l = configured + l̂: ∂r_a/∂l̂ = Ĉ, ∂v_a/∂l̂ = Ĉ[ω×] − Ω_ie Ĉ
-        H_pos[:, layout["lever"]] = ant.C
-        H_vel[:, layout["lever"]] = ant.C @ skew(omega_ib_b) - Om @ ant.C
-    if ant.acc is not None:  # the time-offset shift r_a − v_a τ̂, v_a − a_a τ̂ (module docstring)
-        tau = float(ant.tau)
-        if tau != 0.0:  # its dependence on the other states, scaled by τ̂ (attitude: τ̂[(Ĉ f_acc)×])
-            W = skew(omega_ib_b)
-            J_acc = np.zeros((3, layout.n))
-            J_acc[:, layout["vel"]] = -2.0 * Om
-            J_acc[:, layout["att"]] = -skew(ant.C @ ant.f_acc)
-            lev = np.asarray(lever_b, dtype=float)
-            # ∂/∂ω of Ĉ(ω×(ω×l)) − 2Ω_ie Ĉ(ω×l): Ĉ(−[(ω×l)×] − [ω×][l×]) + 2Ω_ie Ĉ[l×]
-            J_w = ant.C @ (-skew(cross(omega_ib_b, lev)) - W @ l_x) + 2.0 * Om @ ant.C @ l_x
-            for block, J in (("ba", ant.C), ("ba_ton", ant.C), ("bg", J_w), ("bg_ton", J_w)):
-                if block in layout:
-                    J_acc[:, layout[block]] = J
-            if "lever" in layout:
-                J_acc[:, layout["lever"]] = ant.C @ W @ W - 2.0 * Om @ ant.C @ W + Om @ Om @ ant.C
-            H_pos = H_pos - tau * H_vel
-            H_vel = H_vel - tau * J_acc
-        if "dt_imu" in layout:
-            H_pos[:, layout["dt_imu"].start] = -ant.v_a
-            H_vel[:, layout["dt_imu"].start] = -ant.acc
-    return H_pos, H_vel
+def antenna_states(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, senss: np.ndarray | None = None,
+                   f_ib_b: np.ndarray | None = None) -> np.ndarray:
+    """[r̂_a, v̂_a] (M, 6) of many states (M, 10) (the UKF's candidates), each with its own
+    sensor/parameter vector in ``senss`` (M, ·) (estimated lever arm, time offset) or none; the
+    compensated specific force ``f_ib_b`` is needed with a time offset."""
+    senss = None if senss is None else np.ascontiguousarray(senss, dtype=np.float64)
+    return _run(np.ascontiguousarray(navs, dtype=np.float64), omega_ib_b, lever_b, senss, f_ib_b, _NO_OFFSETS,
+                np.empty((0, 6, 0)))
+
+
+def antenna_jacobian(nav: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, sens: np.ndarray | None,
+                     f_ib_b: np.ndarray | None, layout: StateLayout) -> tuple[np.ndarray, np.ndarray]:
+    """(x_a = [r̂_a, v̂_a] (6,), H = ∂x_a/∂δx (6, n)) of one INS state ``nav`` (10,) with its
+    sensor/parameter vector ``sens`` (or None), ``f_ib_b`` as :func:`antenna_states`."""
+    H = np.empty((1, 6, layout.n))
+    x_a = _run(nav.reshape(1, 10), omega_ib_b, lever_b, None if sens is None else sens.reshape(1, -1), f_ib_b,
+               layout.offsets(), H)
+    return x_a[0], H[0]
 
 
 def antenna_position(nav: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, sens: np.ndarray | None,
                      f_ib_b: np.ndarray | None, layout: StateLayout) -> tuple[np.ndarray, np.ndarray]:
     """(r̂_a, ∂r̂_a/∂δx (3, n)) of one INS state with its estimated lever arm and time offset."""
-    lever, tau = antenna_parameters(sens, lever_b)
-    ant = antenna(nav, omega_ib_b, lever, tau, f_ib_b)
-    return ant.r_e, antenna_jacobians(ant, omega_ib_b, lever, layout)[0]
+    x_a, H = antenna_jacobian(nav, omega_ib_b, lever_b, sens, f_ib_b, layout)
+    return x_a[0:3], H[0:3]

@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from insgnss_cli.estimation.measurements.antenna import Antenna, antenna, antenna_jacobians, antenna_parameters
+from insgnss_cli.estimation.measurements.antenna import antenna_jacobian, antenna_states
 from insgnss_cli.estimation.measurements.epoch import Epoch
 from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.nav.earth import C_e_l
@@ -49,19 +49,20 @@ def enu_cov_to_ecef(lat: np.ndarray | float, lon: np.ndarray | float, sigma_enu:
 def lc_model(nav: np.ndarray, omega_ib_b: np.ndarray, layout: StateLayout, lever_b: np.ndarray,
              meas: LcMeasurement, sens: np.ndarray | None = None,
              f_ib_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """(z, H, R, kinds) for the position and/or velocity of one GNSS epoch (whichever it holds).
+    """(z, H, R, kinds) for the position and/or velocity of one GNSS epoch (whichever it holds):
+    z = ŷ − y (eq. 4.18), H the antenna Jacobian's rows, R the measurement's blocks.
     ``sens``: the state's sensor/parameter vector (estimated lever arm and time offset, states.py);
     ``f_ib_b``: compensated specific force (needed with a time offset)."""
-    lever, tau = antenna_parameters(sens, lever_b)
-    ant = antenna(nav, omega_ib_b, lever, tau, f_ib_b)
-    H_pos, H_vel = antenna_jacobians(ant, omega_ib_b, lever, layout)
-    rows = [(H_pos, meas.R_pos, "pos", meas.r_e), (H_vel, meas.R_vel, "vel", meas.v_e)]
-    rows = [(H, R_block, kind) for H, R_block, kind, measured in rows if measured is not None]
-    R = np.zeros((3 * len(rows), 3 * len(rows)))
-    for i, (_, R_block, _) in enumerate(rows):
-        R[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = R_block
-    kinds = [kind for _, _, kind in rows for _ in range(3)]
-    return _residuals(ant, meas), np.vstack([H for H, _, _ in rows]), R, kinds
+    z, H = antenna_jacobian(nav, omega_ib_b, lever_b, sens, f_ib_b, layout)
+    if meas.v_e is None:
+        return z[0:3] - meas.r_e, H[0:3], meas.R_pos, ["pos"] * 3
+    if meas.r_e is None:
+        return z[3:6] - meas.v_e, H[3:6], meas.R_vel, ["vel"] * 3
+    z[0:3] -= meas.r_e
+    z[3:6] -= meas.v_e
+    R = np.zeros((6, 6))
+    R[0:3, 0:3], R[3:6, 3:6] = meas.R_pos, meas.R_vel
+    return z, H, R, ["pos", "pos", "pos", "vel", "vel", "vel"]
 
 
 def lc_residuals_batch(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray,
@@ -69,22 +70,22 @@ def lc_residuals_batch(navs: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.nda
                        f_ib_b: np.ndarray | None = None) -> np.ndarray:
     """z = h(x_i) − y (M, 3 or 6) of many candidate states at once (the UKF's sigma points), in
     the row order of :func:`lc_model`; ``senss`` (M, ·): each candidate's parameters."""
-    lever, tau = antenna_parameters(senss, lever_b)
-    return _residuals(antenna(navs, omega_ib_b, lever, tau, f_ib_b), meas)
-
-
-def _residuals(ant: Antenna, meas: LcMeasurement) -> np.ndarray:
-    """Predicted minus measured antenna position and/or velocity (whichever was measured): eq. 4.18."""
-    parts = [pred - y for pred, y in ((ant.r_e, meas.r_e), (ant.v_e, meas.v_e)) if y is not None]
-    return np.concatenate(parts, axis=-1)
+    x_a = antenna_states(navs, omega_ib_b, lever_b, senss, f_ib_b)
+    if meas.v_e is None:
+        return x_a[:, 0:3] - meas.r_e
+    if meas.r_e is None:
+        return x_a[:, 3:6] - meas.v_e
+    x_a[:, 0:3] -= meas.r_e
+    x_a[:, 3:6] -= meas.v_e
+    return x_a
 
 
 def lc_prediction(nav: np.ndarray, omega_ib_b: np.ndarray, lever_b: np.ndarray, sens: np.ndarray | None = None,
                   f_ib_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """h(x̂): predicted antenna position and velocity (eqs 4.1, 4.2; parameters as :func:`lc_model`)."""
-    lever, tau = antenna_parameters(sens, lever_b)
-    ant = antenna(nav, omega_ib_b, lever, tau, f_ib_b)
-    return ant.r_e, ant.v_e
+    x_a = antenna_states(nav.reshape(1, 10), omega_ib_b, lever_b, None if sens is None else sens.reshape(1, -1),
+                         f_ib_b)[0]
+    return x_a[0:3], x_a[3:6]
 
 
 # ------------------------------------------------------------------ epochs

@@ -9,7 +9,7 @@ At each rover epoch with a base epoch within ``rtk.max_age_s`` (``gnss.rtk.arcs`
    (σ ``rtk.sigma_ambiguity_init_cycles``, random walk ``rtk.ambiguity_noise_cycles_rt_s``);
 2. the DD model of the GNSS-only engine (``gnss.rtk.engine.DdEpochModel``) at the INS-predicted
    antenna r̂_a = r̂ + Ĉl: z = h(x̂) − y on [r_a, appended states], so that the INS columns are
-   ∂h/∂r_a · ∂r_a/∂δx (``antenna.antenna_jacobians``) and the appended columns are the model's own
+   ∂h/∂r_a · ∂r_a/∂δx (``antenna.antenna_position``) and the appended columns are the model's own
    (λ on the ambiguities, ∓μ on the ionosphere);
 3. the INS as one more slip test: a DD phase row beyond ``gnss.carrier_slip_sigma`` σ of its joint
    prediction (INS + ambiguities) restarts that satellite's ambiguity before the update (counted
@@ -34,7 +34,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from insgnss_cli.estimation.appended import AppendedStates
-from insgnss_cli.estimation.measurements.antenna import antenna, antenna_parameters, antenna_position
+from insgnss_cli.estimation.measurements.antenna import antenna_position, antenna_states
 from insgnss_cli.estimation.measurements.carrier_log import (
     FIXED,
     FLOAT,
@@ -188,8 +188,7 @@ class RtkCarrier:
 
         def batch(navs, omega_b, clocks, senss=None, f_b=None):  # the UKF's sigma points (rows of the nominal)
             em = ctx["em"]
-            lever, tau = antenna_parameters(senss, self.lever)
-            r_a = antenna(navs, omega_b, lever, tau, f_b).r_e
+            r_a = np.ascontiguousarray(antenna_states(navs, omega_b, self.lever, senss, f_b)[:, 0:3])
             xs = np.concatenate((r_a[0], self.states.x[self.states.cols()]))  # the nominal (sigma point 0)
             return -em.residuals_batch(r_a, xs)
 

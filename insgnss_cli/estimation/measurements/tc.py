@@ -25,7 +25,7 @@ With δx = estimate − truth the H rows (eqs 4.21–4.23) are −eᵀ on positi
 ∂ρ̇/∂v_a = −e/(1 + e·W/c) on velocity (range rate), +1 on the clock bias (and on the system's ISB)
 or drift, and the lever-arm attitude/gyro columns of the LC model projected likewise (so are
 its estimated lever-arm and time-offset columns, ``filter.estimate``: the antenna is moved back
-by the time offset before the geometry, ``lc.antenna``). R is
+by the time offset before the geometry, ``antenna``). R is
 diagonal: σ_ρ = σ_zenith / sin(el) (thesis §2.1.4.7), optionally scaled by C/N0, and
 σ_ρ̇ = σ_ρ̇,zenith / sin(el).
 
@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from insgnss_cli.estimation.measurements.antenna import Antenna, antenna, antenna_jacobians, antenna_parameters
+from insgnss_cli.estimation.measurements.antenna import antenna_jacobian, antenna_states
 from insgnss_cli.estimation.measurements.epoch import Epoch
 from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.gnss import corrections as corr
@@ -94,22 +94,19 @@ class _Predicted:
     el: np.ndarray  # (M, N)
     los: np.ndarray  # (M, N, 3)
     d_dv: np.ndarray  # (M, N, 3) ∂ρ̇/∂v_a
-    ant: Antenna  # the candidates' antenna states
 
 
-def _predict(navs: np.ndarray, omega_ib_b: np.ndarray, clocks: np.ndarray, lever_b: np.ndarray, ep: TcEpoch,
-             s: TcSettings, senss: np.ndarray | None = None, f_ib_b: np.ndarray | None = None) -> _Predicted:
-    """ρ̂ and ρ̂̇ (eqs 4.19–4.20) of every satellite for every candidate state, vectorized.
-    ``clocks`` (M, 2 + K): c·dt_r, c·ḋt_r and the K inter-system biases; ``senss`` (M, ·): the
-    candidates' estimated lever arm and time offset (states.py), ``f_ib_b`` the specific force."""
-    m = len(navs)
+def _predict(x_a: np.ndarray, clocks: np.ndarray, ep: TcEpoch, s: TcSettings) -> _Predicted:
+    """ρ̂ and ρ̂̇ (eqs 4.19–4.20) of every satellite for every candidate antenna state ``x_a`` (M, 6):
+    [r̂_a, v̂_a] (``antenna``), vectorized. ``clocks`` (M, 2 + K): c·dt_r, c·ḋt_r and the K
+    inter-system biases."""
+    m = len(x_a)
     clocks = np.asarray(clocks, dtype=float).reshape(m, -1)
-    lever, tau = antenna_parameters(senss, lever_b)
-    ant = antenna(navs, omega_ib_b, lever, tau, f_ib_b)
     # candidates along axis 0 (M, 1, ·), satellites along axis 1 (N): every array below is (M, N)
-    r_rx, v_rx = ant.r_e[:, None, :], ant.v_e[:, None, :]
+    r_a, v_a = x_a[:, 0:3].copy(), x_a[:, 3:6].copy()
+    r_rx, v_rx = r_a[:, None, :], v_a[:, None, :]
     geo = signal_geometry(ep.t_tx, ep.sat, ep.system, r_rx)
-    lat, lon, h = (x[:, None] for x in ecef_to_geodetic(ant.r_e))  # once per candidate
+    lat, lon, h = (x[:, None] for x in ecef_to_geodetic(r_a))  # once per candidate
     el, az = corr.elevation_azimuth(r_rx, geo.r_sat_e, (lat, lon))
     iono = corr.klobuchar_delay(lat, lon, el, az, ep.t_tag, s.iono_alpha, s.iono_beta)
     if ep.iono_scale is not None:
@@ -122,7 +119,7 @@ def _predict(navs: np.ndarray, omega_ib_b: np.ndarray, clocks: np.ndarray, lever
     rho_dot, d_dv = range_rate(geo.r_sat_e, geo.v_sat_e, r_rx, v_rx, geo.omega_e)
     rate = rho_dot + clocks[:, 1:2] - C_LIGHT * geo.clock_drift_s_s
     rate = np.where(np.isfinite(ep.range_rate), rate, np.nan)
-    return _Predicted(psr, rate, el, geo.los_e, d_dv, ant)
+    return _Predicted(psr, rate, el, geo.los_e, d_dv)
 
 
 def _rows(pred: _Predicted, ep: TcEpoch, s: TcSettings) -> tuple[np.ndarray, np.ndarray]:
@@ -143,8 +140,8 @@ def tc_model(nav: np.ndarray, omega_ib_b: np.ndarray, clock: np.ndarray, layout:
     """(z, H, R, kinds) for every satellite above the mask, or None when none is. ``clock``:
     [c·dt_r, c·ḋt_r, ISB_1..ISB_K] (the layout's isb block order); ``sens``, ``f_ib_b``: as
     ``lc.lc_model`` (estimated lever arm and time offset)."""
-    pred = _predict(nav[None, :], omega_ib_b, np.asarray(clock)[None, :], lever_b, ep, s,
-                    None if sens is None else np.asarray(sens)[None, :], f_ib_b)
+    x_a, H_a = antenna_jacobian(nav, omega_ib_b, lever_b, sens, f_ib_b, layout)
+    pred = _predict(x_a[None, :], np.asarray(clock)[None, :], ep, s)
     up, have = _rows(pred, ep, s)
     if not up.any():
         return None
@@ -152,18 +149,13 @@ def tc_model(nav: np.ndarray, omega_ib_b: np.ndarray, clock: np.ndarray, layout:
     var = (s.sigma_zenith_m / sin_el) ** 2
     if s.cn0_weighting:
         var = var * 10.0 ** ((s.cn0_ref_dbhz - np.nan_to_num(ep.cn0[up], nan=s.cn0_ref_dbhz)) / 10.0)
-    pa = pred.ant
-    lever = antenna_parameters(sens, lever_b)[0]  # this state's lever arm (configured + estimated)
-    ant = Antenna(*(None if x is None else x[0] for x in (pa.r_e, pa.v_e, pa.C, pa.Cl, pa.a)), lever,
-                  *(None if x is None else x[0] for x in (pa.v_a, pa.acc, pa.tau, pa.f_acc)))
-    H_pos, H_vel = antenna_jacobians(ant, omega_ib_b, lever, layout)
-    H = -e @ H_pos  # ∂ρ/∂r_a = −eᵀ (eqs 4.21–4.23)
+    H = -e @ H_a[0:3]  # ∂ρ/∂r_a = −eᵀ (eqs 4.21–4.23)
     H[:, layout["clk"]] = 1.0
     if ep.isb is not None and "isb" in layout:
         col = ep.isb[up]
         rows = np.flatnonzero(col >= 0)
         H[rows, layout["isb"].start + col[rows]] = 1.0
-    Hd = pred.d_dv[0][up][have] @ H_vel  # ∂ρ̇/∂v_a = −e/(1 + e·W/c)
+    Hd = pred.d_dv[0][up][have] @ H_a[3:6]  # ∂ρ̇/∂v_a = −e/(1 + e·W/c)
     Hd[:, layout["clk_drift"]] = 1.0
     R = np.diag(np.concatenate((var, (s.sigma_rate_zenith_m_s / sin_el[have]) ** 2)))
     ids = ep.sat_id[up]
@@ -175,7 +167,7 @@ def tc_innovations_batch(navs: np.ndarray, omega_ib_b: np.ndarray, clocks: np.nd
                          ep: TcEpoch, s: TcSettings, senss: np.ndarray | None = None,
                          f_ib_b: np.ndarray | None = None) -> np.ndarray:
     """z of :func:`tc_model` for many candidate states at once (rows chosen by candidate 0)."""
-    pred = _predict(navs, omega_ib_b, clocks, lever_b, ep, s, senss, f_ib_b)
+    pred = _predict(antenna_states(navs, omega_ib_b, lever_b, senss, f_ib_b), clocks, ep, s)
     up, have = _rows(pred, ep, s)
     return _innovations(pred, ep, up, have)
 

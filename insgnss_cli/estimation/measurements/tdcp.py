@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from insgnss_cli.estimation.appended import AppendedStates
-from insgnss_cli.estimation.measurements.antenna import antenna, antenna_parameters, antenna_position
+from insgnss_cli.estimation.measurements.antenna import antenna_position, antenna_states
 from insgnss_cli.estimation.measurements.carrier_log import FLOAT, NONE, CarrierLog, carrier_summary
 from insgnss_cli.estimation.measurements.epoch import Epoch
 from insgnss_cli.estimation.states import StateLayout
@@ -165,8 +165,7 @@ class TdcpCarrier:
             return z, H, R, kinds
 
         def batch(navs, omega_b, clocks, senss=None, f_b=None):  # the UKF's sigma points (rows of the nominal)
-            lever, tau = antenna_parameters(senss, self.lever)
-            r_a = antenna(navs, omega_b, lever, tau, f_b).r_e
+            r_a = np.ascontiguousarray(antenna_states(navs, omega_b, self.lever, senss, f_b)[:, 0:3])
             sats, ref = ctx["sats"], ctx["ref"]
             return np.array([self._rows(k, sats, ref, r, np.zeros((3, self.layout.n)))[0] for r in r_a])
 
