@@ -106,10 +106,44 @@ def _scale(s: float, a: tuple) -> tuple:
     return (s * a[0], s * a[1], s * a[2])
 
 
+# 3 × 3 matrices: small arrays, combined by the loops below (numba's array expressions would make
+# the cached kernel several times larger, and slower to load at the start of every run)
 @njit(cache=True)
 def _skew(v: tuple) -> np.ndarray:
     """[v×] (frames.skew of one vector)."""
-    return np.array(((0.0, -v[2], v[1]), (v[2], 0.0, -v[0]), (-v[1], v[0], 0.0)))
+    S = np.zeros((3, 3))
+    S[0, 1], S[0, 2], S[1, 0], S[1, 2], S[2, 0], S[2, 1] = -v[2], v[1], v[2], -v[0], -v[1], v[0]
+    return S
+
+
+@njit(cache=True)
+def _scaled(s: float, A: np.ndarray) -> np.ndarray:
+    """s A."""
+    out = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = s * A[r, c]
+    return out
+
+
+@njit(cache=True)
+def _neg(A: np.ndarray) -> np.ndarray:
+    """−A."""
+    out = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = -A[r, c]
+    return out
+
+
+@njit(cache=True)
+def _plus(A: np.ndarray, B: np.ndarray, sign: float) -> np.ndarray:
+    """A + B (sign 1) or A − B (sign −1)."""
+    out = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = A[r, c] + B[r, c] if sign > 0.0 else A[r, c] - B[r, c]
+    return out
 
 
 @njit(cache=True)
@@ -168,35 +202,45 @@ def _jacobian_into(h: np.ndarray, C: np.ndarray, omega_ib_b: np.ndarray, lever: 
                    wl: tuple, v_a: tuple, f_acc: tuple, acc: tuple, tau: float, wide: bool, off: np.ndarray) -> None:
     """∂[r̂_a, v̂_a]/∂δx (6, n) of one state into ``h`` from the terms of :func:`antenna_into`."""
     Om = OMEGA_IE_SKEW
-    h[:, :] = 0.0
-    I3 = np.eye(3)
+    for r in range(6):
+        for c in range(h.shape[1]):
+            h[r, c] = 0.0
+    I3 = np.zeros((3, 3))
+    for r in range(3):
+        I3[r, r] = 1.0
     Cl_x, l_x = _skew(Cl), _skew(lever)
     _put(h, 0, off[I_POS], I3)
-    _put(h, 0, off[I_ATT], -Cl_x)
+    _put(h, 0, off[I_ATT], _neg(Cl_x))
     _put(h, 3, off[I_VEL], I3)
-    _put(h, 3, off[I_ATT], -_skew(a) + _mm(Om, Cl_x))
-    gyro = _mm(-C, l_x)  # eq. 4.4
+    _put(h, 3, off[I_ATT], _plus(_neg(_skew(a)), _mm(Om, Cl_x), 1.0))
+    gyro = _mm(_neg(C), l_x)  # eq. 4.4
     _put(h, 3, off[I_BG], gyro)
     _put(h, 3, off[I_BG_TON], gyro)
-    _put(h, 3, off[I_SG], gyro * omega_ib_b)  # gyro diag(ω̂)
+    if off[I_SG] >= 0:  # gyro diag(ω̂)
+        for r in range(3):
+            for c in range(3):
+                h[3 + r, off[I_SG] + c] = gyro[r, c] * omega_ib_b[c]
     W = _skew((omega_ib_b[0], omega_ib_b[1], omega_ib_b[2]))
     _put(h, 0, off[I_LEVER], C)  # l = configured + l̂: ∂r_a/∂l̂ = Ĉ, ∂v_a/∂l̂ = Ĉ[ω×] − Ω_ie Ĉ
-    _put(h, 3, off[I_LEVER], _mm(C, W) - _mm(Om, C))
+    _put(h, 3, off[I_LEVER], _plus(_mm(C, W), _mm(Om, C), -1.0))
     if not wide:
         return
     if tau != 0.0:  # the shift's dependence on the other states, scaled by τ̂ (attitude: τ̂[(Ĉ f_acc)×])
         J_acc = np.zeros((3, h.shape[1]))
-        _put(J_acc, 0, off[I_VEL], -2.0 * Om)
-        _put(J_acc, 0, off[I_ATT], -_skew(_mv(C, f_acc)))
+        _put(J_acc, 0, off[I_VEL], _scaled(-2.0, Om))
+        _put(J_acc, 0, off[I_ATT], _neg(_skew(_mv(C, f_acc))))
         # ∂/∂ω of Ĉ(ω×(ω×l)) − 2Ω_ie Ĉ(ω×l): Ĉ(−[(ω×l)×] − [ω×][l×]) + 2Ω_ie Ĉ[l×]
-        J_w = _mm(C, -_skew(wl) - _mm(W, l_x)) + _mm(_mm(2.0 * Om, C), l_x)
+        Om2_C = _mm(_scaled(2.0, Om), C)
+        J_w = _plus(_mm(C, _plus(_neg(_skew(wl)), _mm(W, l_x), -1.0)), _mm(Om2_C, l_x), 1.0)
         _put(J_acc, 0, off[I_BA], C)
         _put(J_acc, 0, off[I_BA_TON], C)
         _put(J_acc, 0, off[I_BG], J_w)
         _put(J_acc, 0, off[I_BG_TON], J_w)
-        _put(J_acc, 0, off[I_LEVER], _mm(_mm(C, W), W) - _mm(_mm(2.0 * Om, C), W) + _mm(_mm(Om, Om), C))
-        h[0:3, :] = h[0:3, :] - tau * h[3:6, :]
-        h[3:6, :] = h[3:6, :] - tau * J_acc
+        _put(J_acc, 0, off[I_LEVER], _plus(_plus(_mm(_mm(C, W), W), _mm(Om2_C, W), -1.0), _mm(_mm(Om, Om), C), 1.0))
+        for r in range(3):
+            for c in range(h.shape[1]):
+                h[r, c] = h[r, c] - tau * h[3 + r, c]
+                h[3 + r, c] = h[3 + r, c] - tau * J_acc[r, c]
     dt = off[I_DT]
     if dt >= 0:
         for r in range(3):
