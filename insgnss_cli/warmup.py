@@ -8,7 +8,9 @@ without this step the first ``insgnss process`` after an install spends most of 
 compiling. The warm-up runs the real commands on a 40 s simulated drive in a temporary folder —
 simulate (NovAtel and RINEX writers, a base station), convert of both, SPP, RTK, and ``process`` as EKF and UKF,
 loosely and tightly coupled, with the smoother — so every kernel is compiled with the argument
-types the commands use (a kernel called with other types would compile again).
+types the commands use (a kernel called with other types would compile again). The GNSS antenna
+model (estimation/measurements/antenna.py) has one signature for every variant, LC and TC, EKF
+and UKF, carrier phase: the first ``process`` compiles it.
 """
 
 from __future__ import annotations

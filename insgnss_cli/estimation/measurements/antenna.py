@@ -49,6 +49,7 @@ from insgnss_cli.nav.earth import OMEGA_IE_E, gravity_ecef_xyz
 from insgnss_cli.nav.frames import quat_to_dcm, skew
 
 OMEGA_IE_SKEW = skew(OMEGA_IE_E)  # [Ω_ie×]: Ω_ie x = ω_ie × x
+_OMEGA = tuple(float(x) for x in OMEGA_IE_E)  # ω_ie for the compiled kernels
 _NO_SENS = np.zeros((1, 0))  # no sensor/parameter vector: the configured lever arm, no time offset
 _NO_OFFSETS = np.full(len(BLOCK_NAMES), -1, dtype=np.int64)  # no layout (no Jacobian wanted)
 _NO_F = np.zeros(3)  # no specific force (only a time offset needs it)
@@ -153,9 +154,6 @@ def _put(H: np.ndarray, r0: int, c0: int, M: np.ndarray) -> None:
         for r in range(3):
             for c in range(3):
                 H[r0 + r, c0 + c] = M[r, c]
-
-
-_OMEGA = (float(OMEGA_IE_E[0]), float(OMEGA_IE_E[1]), float(OMEGA_IE_E[2]))
 
 
 @njit(cache=True)
