@@ -163,3 +163,26 @@ def test_time_offset_without_specific_force_is_refused():
     L = LAYOUTS["lc27-lever-dt"]
     with pytest.raises(ValueError, match="specific force"):
         antenna_jacobian(_nav(), W_B, LEVER, _sens(L), None, L)
+
+
+def test_lc_model_rows_are_the_antenna_rows_of_what_was_measured():
+    """Position and/or velocity epochs: z = x_a − y, H and R of the rows measured, in that order."""
+    from insgnss_cli.estimation.measurements.lc import LcMeasurement, lc_model, lc_residuals_batch
+
+    L = LAYOUTS["lc27-lever-dt"]
+    nav, sens = _nav(), _sens(L)
+    x_a, H_a = antenna_jacobian(nav, W_B, LEVER, sens, F_B, L)
+    y_r, y_v = nav[0:3] + 1.5, nav[3:6] - 0.2
+    R_p, R_v = np.diag([1.0, 2.0, 3.0]), np.diag([0.1, 0.2, 0.3])
+    both = LcMeasurement(0.0, y_r, y_v, R_p, R_v)
+    for meas, rows, R in ((both, slice(0, 6), np.block([[R_p, np.zeros((3, 3))], [np.zeros((3, 3)), R_v]])),
+                          (LcMeasurement(0.0, y_r, None, R_p, None), slice(0, 3), R_p),
+                          (LcMeasurement(0.0, None, y_v, None, R_v), slice(3, 6), R_v)):
+        z, H, R_got, kinds = lc_model(nav, W_B, L, LEVER, meas, sens, F_B)
+        np.testing.assert_array_equal(z, x_a[rows] - np.concatenate((y_r, y_v))[rows])
+        np.testing.assert_array_equal(H, H_a[rows])
+        np.testing.assert_array_equal(R_got, R)
+        assert kinds == ["pos", "pos", "pos", "vel", "vel", "vel"][rows]
+        navs, senss = np.repeat(nav[None, :], 3, axis=0), np.repeat(sens[None, :], 3, axis=0)
+        Z = lc_residuals_batch(navs, W_B, LEVER, meas, senss, F_B)
+        np.testing.assert_array_equal(Z, np.repeat(z[None, :], 3, axis=0))
