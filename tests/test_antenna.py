@@ -46,8 +46,8 @@ def _sens(L: StateLayout, tau: float = -0.08) -> np.ndarray:
 
 def _old_formulation(nav: np.ndarray, w: np.ndarray, lever_b: np.ndarray, sens: np.ndarray, f: np.ndarray,
                      L: StateLayout) -> tuple[np.ndarray, np.ndarray]:
-    """The numpy model the kernel replaced (antenna, antenna_jacobians of the former antenna.py):
-    ([r̂_a, v̂_a], H (6, n))."""
+    """The numpy model the kernel replaced (antenna, antenna_jacobians of the former antenna.py), with
+    the scale-factor columns of the time-offset shift it lacked: ([r̂_a, v̂_a], H (6, n))."""
     Om = skew(OMEGA_IE_E)
     tau = None
     if len(sens) >= SENS_PARAMS:
@@ -85,6 +85,9 @@ def _old_formulation(nav: np.ndarray, w: np.ndarray, lever_b: np.ndarray, sens: 
                     J_acc[:, L[block]] = J
             if "lever" in L:
                 J_acc[:, L["lever"]] = C @ W @ W - 2.0 * Om @ C @ W + Om @ Om @ C
+            if "sa" in L:  # δs_a scales f̂ (+ g_b for consider states), δs_g scales ω̂, as in F
+                g_b = np.zeros(3) if "ba_ton" in L else C.T @ gravity_ecef(nav[0:3])
+                J_acc[:, L["sa"]], J_acc[:, L["sg"]] = C * (f + g_b), J_w * w
             H_pos, H_vel = H_pos - tau * H_vel, H_vel - tau * J_acc
         if "dt_imu" in L:
             H_pos[:, L["dt_imu"].start], H_vel[:, L["dt_imu"].start] = -v, -acc
@@ -110,14 +113,14 @@ def test_kernel_equals_the_numpy_formulation(name):
 def _perturbed(nav: np.ndarray, sens: np.ndarray, dx: np.ndarray, L: StateLayout) -> np.ndarray:
     """[r_a, v_a] of the state an error δx (estimate − truth) points to, with its compensated
     rates: the residual gyro/accelerometer errors leave ω̂ − δb_g − δb_g,ton − diag(ω̂)δs_g and
-    f̂ − δb_a − δb_a,ton in the truth's compensated output."""
+    f̂ − δb_a − δb_a,ton − diag(f̂)δs_a in the truth's compensated output."""
     nav_t, sens_t = nav.copy(), sens.copy()
     feedback(nav_t, sens_t, dx, L)
     w_t, f_t = W_B - dx[L["bg"]], F_B - dx[L["ba"]]
     if "bg_ton" in L:
         w_t, f_t = w_t - dx[L["bg_ton"]], f_t - dx[L["ba_ton"]]
     if "sg" in L:
-        w_t = w_t - W_B * dx[L["sg"]]
+        w_t, f_t = w_t - W_B * dx[L["sg"]], f_t - F_B * dx[L["sa"]]
     return antenna_states(nav_t[None, :], w_t, LEVER, sens_t[None, :], f_t)[0]
 
 
@@ -133,8 +136,6 @@ def test_jacobian_equals_central_differences_of_the_prediction(name):
            "sa": 1e-3, "sg": 1e-3, "lever": 1e-2, "dt_imu": 1e-3, "mount": 1e-3, "clk": 1.0, "clk_drift": 0.1,
            "isb": 1.0}
     for block, sl in L.blocks.items():
-        if block == "sg" and "dt_imu" in L:  # the model leaves out ∂(−â_a τ̂)/∂δs_g = τ̂ J_ω diag(ω̂) (~1 %)
-            continue
         for j in range(sl.start, sl.stop):
             dx = np.zeros(L.n)
             dx[j] = eps[block]

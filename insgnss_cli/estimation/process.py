@@ -117,7 +117,7 @@ def _row_dot(C: np.ndarray, i: int, x: np.ndarray) -> float:
 
 
 @njit(cache=True)
-def _gravity_body(C_b_e: np.ndarray, r_e: np.ndarray) -> tuple[float, float, float]:
+def gravity_body(C_b_e: np.ndarray, r_e: np.ndarray) -> tuple[float, float, float]:
     """g_b = Ĉ_b^eᵀ g_e(r_e): gravity in the body frame."""
     gx, gy, gz = gravity_ecef_xyz(r_e[0], r_e[1], r_e[2])
     return (C_b_e[0, 0] * gx + C_b_e[1, 0] * gy + C_b_e[2, 0] * gz,
@@ -155,7 +155,7 @@ def error_dynamics(F: np.ndarray, Qc: np.ndarray, off: np.ndarray, r_e: np.ndarr
         _block_into(F, iv, off[I_BA_TON], C_b_e)
         _block_into(F, ia, off[I_BG_TON], C_b_e)
     if off[I_MA] >= 0:  # misalignment consider states: the manoeuvre part f + g_b, and ω
-        g_b = _gravity_body(C_b_e, r_e)
+        g_b = gravity_body(C_b_e, r_e)
         for k in range(6):
             i, j = MIS_ROW[k], MIS_COL[k]
             for r in range(3):
@@ -163,7 +163,7 @@ def error_dynamics(F: np.ndarray, Qc: np.ndarray, off: np.ndarray, r_e: np.ndarr
                 F[ia + r, off[I_MG] + k] = C_b_e[r, i] * w_b[j]
     if off[I_SA] >= 0:  # estimated (27/29) or consider states (15/17)
         # consider: diag(g_b)·sa is a constant bias that ba absorbs; f − (−g_b): the manoeuvre part of f
-        g_b = _gravity_body(C_b_e, r_e) if off[I_BA_TON] < 0 else (0.0, 0.0, 0.0)
+        g_b = gravity_body(C_b_e, r_e) if off[I_BA_TON] < 0 else (0.0, 0.0, 0.0)
         for i in range(3):
             for j in range(3):
                 F[iv + i, off[I_SA] + j] = C_b_e[i, j] * (f_b[j] + g_b[j])

@@ -25,9 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from numba.core import types
-from numba.extending import intrinsic
 
+from insgnss_cli.estimation.process import gravity_body
 from insgnss_cli.estimation.states import (
     BLOCK_NAMES,
     I_ATT,
@@ -38,6 +37,7 @@ from insgnss_cli.estimation.states import (
     I_DT,
     I_LEVER,
     I_POS,
+    I_SA,
     I_SG,
     I_VEL,
     PAR_DT,
@@ -46,7 +46,7 @@ from insgnss_cli.estimation.states import (
     StateLayout,
 )
 from insgnss_cli.nav.earth import OMEGA_IE_E, gravity_ecef_xyz
-from insgnss_cli.nav.frames import quat_to_dcm, skew
+from insgnss_cli.nav.frames import quat_to_dcm_into, skew
 
 OMEGA_IE_SKEW = skew(OMEGA_IE_E)  # [Ω_ie×]: Ω_ie x = ω_ie × x
 _OMEGA = tuple(float(x) for x in OMEGA_IE_E)  # ω_ie for the compiled kernels
@@ -55,25 +55,13 @@ _NO_OFFSETS = np.full(len(BLOCK_NAMES), -1, dtype=np.int64)  # no layout (no Jac
 _NO_F = np.zeros(3)  # no specific force (only a time offset needs it)
 
 
-@intrinsic
-def _fma(typingctx, a, b, c):
-    """a·b + c rounded once (the hardware FMA)."""
-    def codegen(context, builder, signature, args):
-        return builder.fma(*args)
-
-    return types.float64(types.float64, types.float64, types.float64), codegen
-
-
-# 3-vectors are tuples in the kernels (no allocation per candidate). The 3 × 3 products round as
-# numpy's matmul does (OpenBLAS on x86-64: an FMA chain per element, dgemv over the columns 1, 0, 2,
-# dgemm over 0, 1, 2), so that the compiled model keeps the bits of the numpy formulation it
-# replaced (tests/test_antenna.py, the solution pins).
+# 3-vectors are tuples in the kernels (no allocation per candidate)
 @njit(cache=True)
 def _mv(A: np.ndarray, x: tuple) -> tuple:
     """A x of a 3 × 3 matrix and a 3-vector."""
-    return (_fma(A[0, 2], x[2], _fma(A[0, 0], x[0], A[0, 1] * x[1])),
-            _fma(A[1, 2], x[2], _fma(A[1, 0], x[0], A[1, 1] * x[1])),
-            _fma(A[2, 2], x[2], _fma(A[2, 0], x[0], A[2, 1] * x[1])))
+    return (A[0, 0] * x[0] + A[0, 1] * x[1] + A[0, 2] * x[2],
+            A[1, 0] * x[0] + A[1, 1] * x[1] + A[1, 2] * x[2],
+            A[2, 0] * x[0] + A[2, 1] * x[1] + A[2, 2] * x[2])
 
 
 @njit(cache=True)
@@ -82,7 +70,7 @@ def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     out = np.empty((3, 3))
     for r in range(3):
         for c in range(3):
-            out[r, c] = _fma(A[r, 2], B[2, c], _fma(A[r, 1], B[1, c], A[r, 0] * B[0, c]))
+            out[r, c] = A[r, 0] * B[0, c] + A[r, 1] * B[1, c] + A[r, 2] * B[2, c]
     return out
 
 
@@ -166,8 +154,9 @@ def antenna_into(navs: np.ndarray, omega_ib_b: np.ndarray, f_ib_b: np.ndarray, l
     compensated specific force ``f_ib_b``), else (S = 0 allowed) the configured ``lever_b``."""
     wide = senss.shape[1] >= SENS_PARAMS
     w = (omega_ib_b[0], omega_ib_b[1], omega_ib_b[2])
+    C = np.empty((3, 3))
     for i in range(navs.shape[0]):
-        C = quat_to_dcm(navs[i, 6:10])
+        quat_to_dcm_into(C, navs[i], 6)
         lever = (lever_b[0], lever_b[1], lever_b[2])
         if wide:
             lever = _add(lever, (senss[i, PAR_LEVER], senss[i, PAR_LEVER + 1], senss[i, PAR_LEVER + 2]))
@@ -177,10 +166,13 @@ def antenna_into(navs: np.ndarray, omega_ib_b: np.ndarray, f_ib_b: np.ndarray, l
         a = _mv(C, wl)
         r_a = _add((navs[i, 0], navs[i, 1], navs[i, 2]), Cl)  # eq. 4.1
         v_a = _sub(_add(v_ins, a), _cross(_OMEGA, Cl))  # eq. 4.2
-        tau, f_acc, acc = 0.0, v_a, v_a  # (no time offset: unused)
+        tau, f_acc, acc, f_sa = 0.0, v_a, v_a, v_a  # (no time offset: unused)
         if wide:  # the antenna acceleration (module docstring) and the time-offset shift
             tau = senss[i, PAR_DT]
-            f_acc = _add((f_ib_b[0], f_ib_b[1], f_ib_b[2]), _cross(w, wl))
+            f_b = (f_ib_b[0], f_ib_b[1], f_ib_b[2])
+            f_acc = _add(f_b, _cross(w, wl))
+            # what δs_a scales in f̂, as in F (process.error_dynamics): f̂, or f̂ + g_b for consider states
+            f_sa = f_b if off[I_BA_TON] >= 0 else _add(f_b, gravity_body(C, navs[i]))
             acc = _add(_sub(_sub(_add(_mv(C, f_acc), gravity_ecef_xyz(navs[i, 0], navs[i, 1], navs[i, 2])),
                                  _scale(2.0, _cross(_OMEGA, v_ins))), _scale(2.0, _cross(_OMEGA, a))),
                        _cross(_OMEGA, _cross(_OMEGA, Cl)))
@@ -192,12 +184,13 @@ def antenna_into(navs: np.ndarray, omega_ib_b: np.ndarray, f_ib_b: np.ndarray, l
                 x_a[i, k] = r_a[k]
                 x_a[i, 3 + k] = v_a[k]
         if i < H.shape[0]:
-            _jacobian_into(H[i], C, omega_ib_b, lever, Cl, a, wl, v_a, f_acc, acc, tau, wide, off)
+            _jacobian_into(H[i], C, omega_ib_b, lever, Cl, a, wl, v_a, f_acc, f_sa, acc, tau, wide, off)
 
 
 @njit(cache=True)
 def _jacobian_into(h: np.ndarray, C: np.ndarray, omega_ib_b: np.ndarray, lever: tuple, Cl: tuple, a: tuple,
-                   wl: tuple, v_a: tuple, f_acc: tuple, acc: tuple, tau: float, wide: bool, off: np.ndarray) -> None:
+                   wl: tuple, v_a: tuple, f_acc: tuple, f_sa: tuple, acc: tuple, tau: float, wide: bool,
+                   off: np.ndarray) -> None:
     """∂[r̂_a, v̂_a]/∂δx (6, n) of one state into ``h`` from the terms of :func:`antenna_into`."""
     Om = OMEGA_IE_SKEW
     for r in range(6):
@@ -234,6 +227,12 @@ def _jacobian_into(h: np.ndarray, C: np.ndarray, omega_ib_b: np.ndarray, lever: 
         _put(J_acc, 0, off[I_BA_TON], C)
         _put(J_acc, 0, off[I_BG], J_w)
         _put(J_acc, 0, off[I_BG_TON], J_w)
+        for r in range(3):  # scale factors: the bias columns times diag(f̂) and diag(ω̂) (as in F)
+            for c in range(3):
+                if off[I_SA] >= 0:
+                    J_acc[r, off[I_SA] + c] = C[r, c] * f_sa[c]
+                if off[I_SG] >= 0:
+                    J_acc[r, off[I_SG] + c] = J_w[r, c] * omega_ib_b[c]
         _put(J_acc, 0, off[I_LEVER], _plus(_plus(_mm(_mm(C, W), W), _mm(Om2_C, W), -1.0), _mm(_mm(Om, Om), C), 1.0))
         for r in range(3):
             for c in range(h.shape[1]):
