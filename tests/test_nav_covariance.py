@@ -1,12 +1,13 @@
-"""ENU / Euler σ's and correlations of the reported solution (insgnss_cli/nav/covariance.py)."""
+"""ENU / Euler σ's and correlations of the reported solution (insgnss_cli/nav/covariance.py, nav/rows.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from insgnss_cli.nav.covariance import PAIRS, enu_sigmas_into
-from insgnss_cli.nav.earth import C_e_l
-from insgnss_cli.nav.frames import euler_to_C_b_l
+from insgnss_cli.nav.covariance import PAIRS
+from insgnss_cli.nav.earth import C_e_l, geodetic_to_ecef
+from insgnss_cli.nav.frames import euler_to_C_b_l, euler_to_q_b_e
+from insgnss_cli.nav.rows import report_rows
 
 
 def test_attitude_sigmas_equal_finite_differences_of_the_euler_angles():
@@ -20,7 +21,10 @@ def test_attitude_sigmas_equal_finite_differences_of_the_euler_angles():
     A = rng.normal(size=(n, 3, 3, 3))
     blk = A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(3)
     sig, corr = np.empty((3, n, 3)), np.empty((3, n, 3))
-    enu_sigmas_into(blk, lat, lon, heading, pitch, sig, corr)
+    nav = np.hstack([geodetic_to_ecef(lat, lon, 100.0), np.zeros((n, 3)),
+                     euler_to_q_b_e(roll, pitch, heading, lat, lon)])
+    out = report_rows(nav, blk, sig, corr)
+    lat, lon, roll, pitch, heading = out["lat"], out["lon"], out["roll"], out["pitch"], out["heading"]
     C = C_e_l(lat, lon)
     P_pos = C @ blk[:, 0] @ np.swapaxes(C, 1, 2)
     np.testing.assert_allclose(sig[0], np.sqrt(np.diagonal(P_pos, axis1=1, axis2=2)), rtol=1e-12)
@@ -44,3 +48,22 @@ def test_attitude_sigmas_equal_finite_differences_of_the_euler_angles():
             J[:, axis] = d / eps
         P_rph = J @ blk[r, 2] @ J.T
         np.testing.assert_allclose(sig[2, r], np.sqrt(np.diag(P_rph)), rtol=2e-5)
+
+
+def test_float32_blocks_read_as_they_are_give_the_float64_copy_s_sigmas():
+    """The float32 covariance blocks of the loop's rows read directly equal their float64 copy's σ's and
+    correlations (the same products), into float32 outputs as /solution stores them."""
+    rng = np.random.default_rng(4)
+    n = 200
+    lat, lon = rng.uniform(-1.2, 1.2, n), rng.uniform(-3.0, 3.0, n)
+    nav = np.hstack([geodetic_to_ecef(lat, lon, 50.0), np.zeros((n, 3)),
+                     euler_to_q_b_e(*rng.uniform(-0.5, 0.5, (2, n)), rng.uniform(0, 6, n), lat, lon)])
+    A = rng.normal(size=(n, 3, 3, 3))
+    blk = (A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(3)).astype(np.float32)
+    results = []
+    for b in (blk, blk.astype(float)):
+        sig, corr = np.empty((3, n, 3), np.float32), np.empty((3, n, 3), np.float32)
+        report_rows(nav, b, sig, corr)
+        results.append((sig, corr))
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    np.testing.assert_array_equal(results[0][1], results[1][1])

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from insgnss_cli.nav import earth, frames, strapdown
+from insgnss_cli.nav.rows import report_rows
 from insgnss_cli.simulate.imu import ideal_increments
 from insgnss_cli.simulate.trajectory import from_motion_script
 
@@ -80,14 +81,40 @@ def test_strapdown_step_matches_kernel():
     assert np.linalg.norm(r - truth.r_e[2000]) > 1e-3
 
 
-def test_nav_outputs_report_truth():
+def _report(nav: np.ndarray) -> dict:
+    """nav/rows.report_rows of (N, 10) rows with zero covariance blocks."""
+    m = len(nav)
+    return report_rows(np.ascontiguousarray(nav), np.zeros((m, 3, 3, 3), np.float32),
+                       np.empty((3, m, 3), np.float32), np.empty((3, m, 3), np.float32))
+
+
+def test_report_rows_report_truth():
     truth = from_motion_script(_drive(300.0), START, rate_hz=50.0)
-    out = strapdown.nav_outputs(truth.r_e, truth.v_e, truth.q_b_e)
-    np.testing.assert_allclose(out.lat, truth.lat, atol=1e-12)
-    np.testing.assert_allclose(out.h, truth.h, atol=1e-6)
-    np.testing.assert_allclose(out.v_enu, truth.v_enu, atol=1e-9)
-    np.testing.assert_allclose(out.pitch, truth.pitch, atol=1e-9)
-    np.testing.assert_allclose(np.angle(np.exp(1j * (out.heading - truth.heading))), 0.0, atol=1e-9)
+    out = _report(np.hstack([truth.r_e, truth.v_e, truth.q_b_e]))
+    np.testing.assert_allclose(out["lat"], truth.lat, atol=1e-12)
+    np.testing.assert_allclose(out["h"], truth.h, atol=1e-6)
+    np.testing.assert_allclose(out["v_enu"], truth.v_enu, atol=1e-9)
+    np.testing.assert_allclose(out["pitch"], truth.pitch, atol=1e-9)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (out["heading"] - truth.heading))), 0.0, atol=1e-9)
+
+
+def test_report_rows_equal_the_array_forms():
+    """The compiled per-row pass gives the bits of the array functions: geodetic position, C_e_l v_e (in
+    einsum's order) and the Euler angles of C_e_l @ quat_to_dcm(q) (numpy's matmul: fused multiply-adds)."""
+    rng = np.random.default_rng(7)
+    n = 2000
+    lat, lon, h = rng.uniform(-1.5, 1.5, n), rng.uniform(-3.1, 3.1, n), rng.uniform(-100.0, 9000.0, n)
+    q = frames.quat_normalize(rng.normal(size=(n, 4)))
+    nav = np.hstack([earth.geodetic_to_ecef(lat, lon, h), 30.0 * rng.normal(size=(n, 3)), q])
+    out = _report(nav)
+    lat_a, lon_a, h_a = earth.ecef_to_geodetic(nav[:, 0:3])
+    for name, ref in (("lat", lat_a), ("lon", lon_a), ("h", h_a)):
+        np.testing.assert_array_equal(out[name], ref)
+    C = earth.C_e_l(lat_a, lon_a)
+    np.testing.assert_array_equal(out["v_enu"], np.einsum("...ij,...j->...i", C, nav[:, 3:6]))
+    for got, ref in zip((out["roll"], out["pitch"], out["heading"]),
+                        frames.C_b_l_to_euler(C @ frames.quat_to_dcm(q)), strict=True):
+        np.testing.assert_array_equal(got, ref)
 
 
 # Free-inertial errors of a static, level, north-pointing INS at the equator (there the Earth rate

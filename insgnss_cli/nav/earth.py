@@ -13,8 +13,6 @@ Angles are radians, lengths metres.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
@@ -77,11 +75,17 @@ def _geodetic_sin_cos(x, y, z) -> tuple:
 
 
 @njit(cache=True)
-def ecef_to_geodetic(r_e: np.ndarray) -> tuple:
-    """Geodetic (lat, lon, h) of ECEF ``r_e`` (..., 3) (the iteration: :func:`_geodetic_sin_cos`)."""
-    x, y, z = r_e[..., 0], r_e[..., 1], r_e[..., 2]
+def geodetic_xyz(x, y, z) -> tuple:
+    """Geodetic (lat, lon, h) of ECEF (x, y, z), floats (the compiled per-row loops) or arrays alike
+    (the iteration: :func:`_geodetic_sin_cos`)."""
     _, _, num, den, _, h = _geodetic_sin_cos(x, y, z)
     return np.arctan2(num, den), np.arctan2(y, x), h
+
+
+@njit(cache=True)
+def ecef_to_geodetic(r_e: np.ndarray) -> tuple:
+    """Geodetic (lat, lon, h) of ECEF ``r_e`` (..., 3) (:func:`geodetic_xyz`)."""
+    return geodetic_xyz(r_e[..., 0], r_e[..., 1], r_e[..., 2])
 
 
 @njit(cache=True)
@@ -139,17 +143,23 @@ def gravitation_ecef(r_e: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True)
+def C_e_l_entries(lat, lon) -> tuple:
+    """The entries of :func:`C_e_l`, row by row (eq. 2.18), of floats (the compiled per-row loops) or
+    arrays alike (``C_e_l``: numpy, through ``.py_func``)."""
+    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    return -so, co, 0.0, -sl * co, -sl * so, cl, cl * co, cl * so, sl
+
+
 def C_e_l(lat: np.ndarray | float, lon: np.ndarray | float) -> np.ndarray:
     """Rotation ECEF -> local level ENU, (..., 3, 3); rows are the E, N, U axes in ECEF (eq. 2.18)."""
-    if isinstance(lat, float) and isinstance(lon, float):  # one position (per-epoch calls): scalar math
-        sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
-        return np.array(((-so, co, 0.0), (-sl * co, -sl * so, cl), (cl * co, cl * so, sl)))
-    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-    shape = np.broadcast_shapes(np.shape(sl), np.shape(so))
-    C = np.empty(shape + (3, 3), dtype=np.result_type(sl, so))
-    C[..., 0, 0], C[..., 0, 1], C[..., 0, 2] = -so, co, 0.0
-    C[..., 1, 0], C[..., 1, 1], C[..., 1, 2] = -sl * co, -sl * so, cl
-    C[..., 2, 0], C[..., 2, 1], C[..., 2, 2] = cl * co, cl * so, sl
+    if isinstance(lat, float) and isinstance(lon, float):  # one position (per-epoch calls): compiled scalar math
+        e = C_e_l_entries(lat, lon)
+        return np.array((e[0:3], e[3:6], e[6:9]))
+    entries = C_e_l_entries.py_func(np.asarray(lat), np.asarray(lon))  # numpy's vector loops
+    C = np.empty(np.broadcast_shapes(*(np.shape(e) for e in entries)) + (3, 3), dtype=np.result_type(*entries))
+    for k, e in enumerate(entries):
+        C[..., k // 3, k % 3] = e
     return C
 
 

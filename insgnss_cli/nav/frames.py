@@ -27,9 +27,18 @@ Functions decorated with ``@njit`` take float arrays with the vector in the last
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 from insgnss_cli.nav.earth import C_e_l
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (IEEE fused multiply-add, in compiled code): how numpy's matmul sums a
+    product of two 3×3 matrices on an FMA CPU, ``fma(a2, b2, fma(a1, b1, a0 * b0))``."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+    return sig, lambda context, builder, signature, args: builder.fma(*args)
 
 
 @njit(cache=True)
@@ -87,19 +96,22 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def quat_to_dcm_entries(w, x, y, z) -> tuple:
+    """The entries of :func:`quat_to_dcm` of the unit quaternion (w, x, y, z), row by row, of floats
+    (the compiled per-row loops) or arrays alike."""
+    return (w * w + x * x - y * y - z * z, 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), w * w - x * x + y * y - z * z, 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), w * w - x * x - y * y + z * z)
+
+
+@njit(cache=True)
 def quat_to_dcm(q: np.ndarray) -> np.ndarray:
     """DCM (..., 3, 3) of unit quaternion ``q`` (``q_b_e`` -> ``C_b_e``)."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    e = quat_to_dcm_entries(q[..., 0], q[..., 1], q[..., 2], q[..., 3])
     C = np.empty(q.shape[:-1] + (3, 3))
-    C[..., 0, 0] = w * w + x * x - y * y - z * z
-    C[..., 0, 1] = 2.0 * (x * y - w * z)
-    C[..., 0, 2] = 2.0 * (x * z + w * y)
-    C[..., 1, 0] = 2.0 * (x * y + w * z)
-    C[..., 1, 1] = w * w - x * x + y * y - z * z
-    C[..., 1, 2] = 2.0 * (y * z - w * x)
-    C[..., 2, 0] = 2.0 * (x * z - w * y)
-    C[..., 2, 1] = 2.0 * (y * z + w * x)
-    C[..., 2, 2] = w * w - x * x - y * y + z * z
+    C[..., 0, 0], C[..., 0, 1], C[..., 0, 2] = e[0], e[1], e[2]
+    C[..., 1, 0], C[..., 1, 1], C[..., 1, 2] = e[3], e[4], e[5]
+    C[..., 2, 0], C[..., 2, 1], C[..., 2, 2] = e[6], e[7], e[8]
     return C
 
 
@@ -188,13 +200,20 @@ def euler_to_C_b_l(roll: np.ndarray | float, pitch: np.ndarray | float, heading:
     return C
 
 
-def C_b_l_to_euler(C_b_l: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(roll, pitch, heading) [rad] of ``C_b_l`` (eqs. 2.42-2.44); heading in [0, 2 pi)."""
-    C = np.asarray(C_b_l, dtype=float)
-    roll = np.arctan2(-C[..., 2, 0], C[..., 2, 2])
-    pitch = np.arcsin(np.clip(C[..., 2, 1], -1.0, 1.0))
-    heading = np.mod(np.arctan2(C[..., 0, 1], C[..., 1, 1]), 2.0 * np.pi)
+def euler_of_C_b_l(c01: np.ndarray, c11: np.ndarray, c20: np.ndarray, c21: np.ndarray,
+                   c22: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(roll, pitch, heading) [rad] of the entries ``C_b_l[i, j]`` = ``cij`` (eqs. 2.42-2.44); heading in
+    [0, 2 pi). numpy's atan2/asin (vector loops; the compiled per-row C library ones differ by 1 ulp)."""
+    roll = np.arctan2(-c20, c22)
+    pitch = np.arcsin(np.clip(c21, -1.0, 1.0))
+    heading = np.mod(np.arctan2(c01, c11), 2.0 * np.pi)
     return roll, pitch, heading
+
+
+def C_b_l_to_euler(C_b_l: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(roll, pitch, heading) [rad] of ``C_b_l`` (..., 3, 3) (:func:`euler_of_C_b_l`)."""
+    C = np.asarray(C_b_l, dtype=float)
+    return euler_of_C_b_l(C[..., 0, 1], C[..., 1, 1], C[..., 2, 0], C[..., 2, 1], C[..., 2, 2])
 
 
 def euler_to_q_b_e(

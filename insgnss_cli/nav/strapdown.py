@@ -32,15 +32,15 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from insgnss_cli.nav.earth import OMEGA_IE, OMEGA_IE_E, C_e_l, ecef_to_geodetic, gravity_ecef, gravity_ecef_xyz
+from insgnss_cli.nav.earth import OMEGA_IE, OMEGA_IE_E, gravity_ecef, gravity_ecef_xyz
 from insgnss_cli.nav.frames import (
-    C_b_l_to_euler,
     cross,
+    fma,
     quat_conjugate,
     quat_multiply,
     quat_normalize,
     quat_rotate,
-    quat_to_dcm,
+    quat_to_dcm_entries,
     quat_to_rotvec,
     rotvec_to_quat,
 )
@@ -270,22 +270,17 @@ def exact_increments(
     return dtheta_b, dvel_b
 
 
-class NavOutputs(NamedTuple):
-    """Navigation states in report form (radians, metres, m/s; ENU velocity)."""
-
-    lat: np.ndarray
-    lon: np.ndarray
-    h: np.ndarray
-    v_enu: np.ndarray
-    roll: np.ndarray
-    pitch: np.ndarray
-    heading: np.ndarray
-
-
-def nav_outputs(r_e: np.ndarray, v_e: np.ndarray, q_b_e: np.ndarray) -> NavOutputs:
-    """Geodetic position, ENU velocity and roll/pitch/heading of e-frame states (eqs. 2.41-2.44)."""
-    lat, lon, h = ecef_to_geodetic(np.asarray(r_e, dtype=float))
-    C = C_e_l(lat, lon)
-    v_enu = np.einsum("...ij,...j->...i", C, v_e)
-    roll, pitch, heading = C_b_l_to_euler(C @ quat_to_dcm(np.asarray(q_b_e, dtype=float)))
-    return NavOutputs(lat, lon, h, v_enu, roll, pitch, heading)
+@njit(cache=True)
+def level_frame_outputs(C: tuple, vx: float, vy: float, vz: float, qw: float, qx: float, qy: float,
+                        qz: float) -> tuple:
+    """ENU velocity and the entries (C01, C11, C20, C21, C22) of C_b_l that the Euler angles take
+    (frames.euler_of_C_b_l) of one state, v_e = (vx, vy, vz) and q_b_e = (qw, qx, qy, qz), with C = C_e_l
+    at its position (the 9 entries of earth.C_e_l_entries): v_enu = C v_e (eq. 2.18), C_b_l = C C_b_e
+    (eq. 2.41). Scalars in and out (no arrays: no reference counts in nav/rows.py's loop); each sum in the
+    order numpy takes (einsum; matmul: fused multiply-adds), so the bits of the array forms."""
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = C
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = quat_to_dcm_entries(qw, qx, qy, qz)
+    return ((c00 * vx + c02 * vz) + c01 * vy, (c10 * vx + c12 * vz) + c11 * vy, (c20 * vx + c22 * vz) + c21 * vy,
+            fma(c02, b21, fma(c01, b11, c00 * b01)), fma(c12, b21, fma(c11, b11, c10 * b01)),
+            fma(c22, b20, fma(c21, b10, c20 * b00)), fma(c22, b21, fma(c21, b11, c20 * b01)),
+            fma(c22, b22, fma(c21, b12, c20 * b02)))

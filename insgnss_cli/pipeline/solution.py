@@ -12,11 +12,10 @@ import math
 import numpy as np
 
 from insgnss_cli.config import Config
-from insgnss_cli.estimation.loop import ROW_BLOCK, LoopOutput
+from insgnss_cli.estimation.loop import LoopOutput
 from insgnss_cli.estimation.smoother import smooth, smooth_rows
 from insgnss_cli.estimation.states import PAR_SLICE
-from insgnss_cli.nav.covariance import enu_sigmas_into
-from insgnss_cli.nav.strapdown import nav_outputs
+from insgnss_cli.nav.rows import report_rows
 
 DEG = math.pi / 180.0
 
@@ -50,15 +49,8 @@ def row_columns(t: np.ndarray, nav: np.ndarray, pdiag: np.ndarray, pblk: np.ndar
     """The /solution columns each output row makes on its own (all but :func:`run_columns`): of all
     the rows, or of a block of them as the filter hands them on (estimation/loop.py ``rows``)."""
     m = len(t)
-    cols = {"t": t, **{name: np.empty(m) for name in ("lat", "lon", "h", "roll", "pitch", "heading")}}
-    cols["v_enu"] = np.empty((m, 3))
     sig, corr = np.empty((3, m, 3), np.float32), np.empty((3, m, 3), np.float32)  # position, velocity, attitude
-    # bounded temporaries, in the loop's blocks: a row gives the same bits in both (numpy's vector loops)
-    for sl in (slice(i, i + ROW_BLOCK) for i in range(0, m, ROW_BLOCK)):
-        no = nav_outputs(nav[sl, 0:3], nav[sl, 3:6], nav[sl, 6:10])
-        for name in ("lat", "lon", "h", "v_enu", "roll", "pitch", "heading"):
-            cols[name][sl] = getattr(no, name)
-        enu_sigmas_into(pblk[sl].astype(float), no.lat, no.lon, no.heading, no.pitch, sig[:, sl], corr[:, sl])
+    cols = {"t": t, **report_rows(nav, pblk, sig, corr)}
     for b, block in enumerate(("pos_enu", "v_enu", "rph")):
         cols[f"sigma_{block}"], cols[f"corr_{block}"] = sig[b], corr[b]
     cols["gyro_bias"], cols["accel_bias"] = sens[:, 3:6] + sens[:, 9:12], sens[:, 0:3] + sens[:, 6:9]
