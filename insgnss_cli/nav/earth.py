@@ -151,11 +151,17 @@ def C_e_l_entries(lat, lon) -> tuple:
     return -so, co, 0.0, -sl * co, -sl * so, cl, cl * co, cl * so, sl
 
 
+@njit(cache=True)
+def _C_e_l_one(lat: float, lon: float) -> np.ndarray:
+    C = np.empty((3, 3))
+    C[0, 0], C[0, 1], C[0, 2], C[1, 0], C[1, 1], C[1, 2], C[2, 0], C[2, 1], C[2, 2] = C_e_l_entries(lat, lon)
+    return C
+
+
 def C_e_l(lat: np.ndarray | float, lon: np.ndarray | float) -> np.ndarray:
     """Rotation ECEF -> local level ENU, (..., 3, 3); rows are the E, N, U axes in ECEF (eq. 2.18)."""
     if isinstance(lat, float) and isinstance(lon, float):  # one position (per-epoch calls): compiled scalar math
-        e = C_e_l_entries(lat, lon)
-        return np.array((e[0:3], e[3:6], e[6:9]))
+        return _C_e_l_one(lat, lon)
     entries = C_e_l_entries.py_func(np.asarray(lat), np.asarray(lon))  # numpy's vector loops
     C = np.empty(np.broadcast_shapes(*(np.shape(e) for e in entries)) + (3, 3), dtype=np.result_type(*entries))
     for k, e in enumerate(entries):
