@@ -160,7 +160,9 @@ class GroupAppender:
 
     def append(self, columns: dict[str, np.ndarray]) -> None:
         for name, arr in columns.items():
-            a = np.asarray(arr).astype(self.spec[name].dtype, copy=False)  # KeyError: an undeclared column
+            # KeyError: an undeclared column; contiguous: a whole block is one chunk written raw (a strided view,
+            # e.g. sensor-error columns of the rows, cost h5py's selection path: 45% of a 1 h run's appending)
+            a = np.ascontiguousarray(np.asarray(arr).astype(self.spec[name].dtype, copy=False))
             col = self.columns.get(name)
             if col is None:
                 storage = _storage(a)
@@ -173,7 +175,7 @@ class GroupAppender:
             if stop > extent:
                 col[2] = max(stop, 2 * extent)
                 ds.resize(col[2], axis=0)
-            if raw and len(a) == chunk and start % chunk == 0 and a.flags.c_contiguous:
+            if raw and len(a) == chunk and start % chunk == 0:
                 ds.id.write_direct_chunk((start,) + (0,) * (a.ndim - 1), a)  # a whole chunk: no selection (speed)
             elif len(a):
                 ds[start:stop] = a

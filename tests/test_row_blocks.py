@@ -81,6 +81,7 @@ def test_appended_columns_equal_the_group_written_whole(tmp_path):
             "v_enu": rng.normal(size=(n, 3)), "roll": rng.normal(size=n), "pitch": rng.normal(size=n),
             "heading": rng.normal(size=n), **{f"sigma_{b}": rng.random((n, 3)) for b in ("pos_enu", "v_enu", "rph")},
             "gyro_bias": rng.normal(size=(n, 3)), "accel_bias": rng.normal(size=(n, 3)),
+            "accel_scale": rng.normal(size=(n, 6)).astype(np.float32)[:, 3:6],  # a strided view, as of the rows
             "n_sats": rng.integers(0, 12, n), "gnss_available": rng.random(n) > 0.1}
     with h5py.File(tmp_path / "whole.h5", "w") as f:
         write_groups(f, {"solution": make_group("solution", {}, **cols)})
