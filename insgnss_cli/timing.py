@@ -170,6 +170,13 @@ def monotonic_mask(t: np.ndarray, gap_factor: float = 1.9) -> tuple[np.ndarray, 
         return np.zeros(0, dtype=bool), check
     keep = np.isfinite(t)
     check.nonfinite = int(t.size - np.count_nonzero(keep))
+    if not check.nonfinite and t.size > 1:  # the usual series, already in order: one diff, one median
+        dt = np.diff(t)
+        if dt.min() > 0.0:
+            step = float(np.median(dt))  # :func:`isolated_outliers`' step and the gaps' median interval
+            if not (dt > max(JUMP_FACTOR * step, JUMP_MIN_S)).any():  # no jump: no isolated outlier
+                _gaps(t, dt, step, gap_factor, check)
+                return keep, check
     idx = np.flatnonzero(keep)
     tf = t[idx]
     bad = isolated_outliers(tf)
@@ -186,10 +193,14 @@ def monotonic_mask(t: np.ndarray, gap_factor: float = 1.9) -> tuple[np.ndarray, 
     tk = t[keep]
     if tk.size > 1:
         dt = np.diff(tk)
-        check.median_dt = float(np.median(dt))
-        big = np.flatnonzero(dt > gap_factor * check.median_dt)
-        check.gaps = [(float(tk[i]), float(tk[i + 1])) for i in big]
+        _gaps(tk, dt, float(np.median(dt)), gap_factor, check)
     return keep, check
+
+
+def _gaps(tk: np.ndarray, dt: np.ndarray, median_dt: float, gap_factor: float, check: SeriesCheck) -> None:
+    """The median interval and the gaps (intervals over ``gap_factor`` × the median) of kept times ``tk``."""
+    check.median_dt = median_dt
+    check.gaps = [(float(tk[i]), float(tk[i + 1])) for i in np.flatnonzero(dt > gap_factor * median_dt)]
 
 
 def process_uptime_s() -> float | None:
