@@ -438,6 +438,16 @@ def _rate_hz(t: np.ndarray) -> float:
 # KF-GINS
 
 
+def _frd_to_rfu(d: np.ndarray, c0: int) -> np.ndarray:
+    """C_FRD_TO_RFU x of the FRD vectors in columns c0..c0+2 of ``d`` (N, ·): the matrix is a signed
+    permutation, so its rows pick and sign columns (exact, one pass; no 0·x terms)."""
+    out = np.empty((d.shape[0], 3))
+    for i, row in enumerate(C_FRD_TO_RFU):
+        j = int(np.flatnonzero(row)[0])
+        np.multiply(d[:, c0 + j], row[j], out=out[:, i])
+    return out
+
+
 def read_kf_gins_imu(path: str | os.PathLike, gps_week: int | None) -> tuple[Group, dict]:
     """KF-GINS IMU text: sow, Δθx Δθy Δθz [rad], Δvx Δvy Δvz [m/s] in FRD → imu group (body RFU axes)."""
     lines = _read_table(path, lambda first, header: _Layout((7,)))
@@ -447,9 +457,7 @@ def read_kf_gins_imu(path: str | os.PathLike, gps_week: int | None) -> tuple[Gro
     attrs = {"sensor": "unknown (KF-GINS text)", "rate_hz": _rate_hz(t), "source": "kf-gins-imu-text",
              "axes": "body: x right, y forward, z up (mapped from KF-GINS forward-right-down)",
              "source_frame": "FRD"}
-    # einsum, not @: on these N×3 column slices it is ~10× faster, and exact (entries 0, ±1)
-    imu = make_group("imu", attrs, t=t, dtheta=np.einsum("ij,nj->ni", C_FRD_TO_RFU, d[:, 1:4]),
-                     dvel=np.einsum("ij,nj->ni", C_FRD_TO_RFU, d[:, 4:7]))
+    imu = make_group("imu", attrs, t=t, dtheta=_frd_to_rfu(d, 1), dvel=_frd_to_rfu(d, 4))
     return imu, report
 
 
