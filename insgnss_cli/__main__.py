@@ -1,3 +1,3 @@
-from insgnss_cli.commands.cli import main
+from insgnss_cli.commands.cli import entry
 
-main()
+entry()

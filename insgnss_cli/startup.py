@@ -10,7 +10,8 @@ collected as usual. Each stretch is paused once per process (its name): in a pro
 many commands or runs (tests, a worker of sweep-alpha) a later pause would freeze the garbage the
 runs before left for the collector. At exit they are unfrozen, so that the interpreter's last
 collection frees them as it would have (extension modules check at their end that their objects
-were freed).
+were freed) — in a process that goes on to that teardown: the console command ends without it
+(``cli.entry``).
 """
 
 from __future__ import annotations

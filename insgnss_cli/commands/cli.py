@@ -88,5 +88,29 @@ def main() -> None:
         sys.exit(rc)
 
 
+def entry() -> None:
+    """The console command: :func:`main`, the exit handlers (atexit), then the process ends at once
+    (``os._exit``). The interpreter's own teardown — freeing every module, numba's registries and
+    its compiled code, one by one — took 0.3–0.8 s of each command, for memory the system takes back
+    anyway. Nothing is lost: outputs are written in ``with`` blocks and moved into place complete,
+    and the standard streams are flushed here. Other exceptions (bugs) leave as usual."""
+    import atexit
+
+    try:
+        main()
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if exc.code is not None and not isinstance(exc.code, int):
+            print(exc.code, file=sys.stderr)
+    atexit._run_exitfuncs()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except OSError:  # a reader that went away (EPIPE) or a full disk: as Python's own exit
+        code = code or 1
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    main()
+    entry()
