@@ -267,6 +267,21 @@ def test_processing_window_cuts_imu_and_gnss(trial_h5, tmp_path):
         load_config(_config(tmp_path, trial_h5, "bad", processing={"start_s": 50.0, "end_s": 10.0}))
 
 
+def test_clean_imu_increments_are_not_copied(trial_h5, tmp_path):
+    """Memory: with nothing dropped, no window and no mounting rotation, the run works on the trial's
+    own increment arrays (a copy would be 40 MB more at the start of a 1 h 200 Hz run)."""
+    from insgnss_cli.pipeline.inputs import imu_in_body
+    from insgnss_cli.store import Trial
+
+    cfg, _ = load_config(_config(tmp_path, trial_h5))
+    trial = Trial(trial_h5)
+    t, dth, dv, info = imu_in_body(trial, cfg)
+    if info["bridged_gaps"]:
+        pytest.skip("the sample trial has gaps: bridging scales a copy")
+    assert np.shares_memory(dth, trial["imu"]["dtheta"]) and np.shares_memory(dv, trial["imu"]["dvel"])
+    assert "warnings" not in info
+
+
 def test_gap_messages_give_week_seconds_of_week_and_utc():
     from insgnss_cli.decode.novatel import NovatelDecoder
     from insgnss_cli.timing import describe_gps_time, gps_time, gps_utc_offset_s

@@ -83,8 +83,9 @@ def imu_in_body(trial: Trial, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.n
     finite = np.isfinite(dth).all(axis=1) & np.isfinite(dv).all(axis=1)
     interval = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
     with np.errstate(invalid="ignore", over="ignore"):  # (the non-finite rows are counted apart)
-        absurd = finite & ((np.linalg.norm(dth, axis=1) > MAX_RATE_RAD_S * interval)
-                           | (np.linalg.norm(dv, axis=1) > MAX_SPECIFIC_FORCE_M_S2 * interval))
+        # squared norms row by row (einsum: no N×3 temporary of squares)
+        absurd = finite & ((np.einsum("ij,ij->i", dth, dth) > (MAX_RATE_RAD_S * interval) ** 2)
+                           | (np.einsum("ij,ij->i", dv, dv) > (MAX_SPECIFIC_FORCE_M_S2 * interval) ** 2))
     range_note = (f" (|ω| > {MAX_RATE_RAD_S:g} rad/s or |f| > {MAX_SPECIFIC_FORCE_M_S2:g} m/s² over the nominal "
                   "interval: a damaged value or a wrong unit)")
     dropped = [(drop, what, note) for drop, what, note in (  # the decoders drop non-finite samples already
@@ -96,7 +97,8 @@ def imu_in_body(trial: Trial, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.n
             f"imu: {int(drop.sum())} samples with {what}{note} dropped (first at t = {t[k] - t[0]:.3f} s); "
             "the gap they leave is bridged or refused like any other")
     bad = ~finite | absurd
-    t, dth, dv = t[~bad], dth[~bad], dv[~bad]
+    if bad.any():  # (else the trial's arrays themselves: no copy of the increments)
+        t, dth, dv = t[~bad], dth[~bad], dv[~bad]
     if len(t) < 100:
         raise InputError(f"only {len(t)} IMU samples", str(trial.path))
     if any(cfg.imu.mounting_rpy_deg):
