@@ -141,27 +141,10 @@ def _cholesky_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
 
 @njit(cache=True)
 def _project(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(G, S): G = H P over the nonzeros of H (m, n) and S = ½(X + Xᵀ) for X = G Hᵀ + R (eq. 3.10)."""
-    m, n = H.shape
-    G = np.zeros((m, n))
-    for r in range(m):
-        for k in range(n):
-            h = H[r, k]
-            if h != 0.0:
-                for j in range(n):
-                    G[r, j] += h * P[k, j]
-    X = np.empty((m, m))
-    for r in range(m):
-        for c in range(m):
-            v = R[r, c]
-            for k in range(n):
-                v += G[r, k] * H[c, k]
-            X[r, c] = v
-    S = np.empty((m, m))
-    for r in range(m):
-        for c in range(m):
-            S[r, c] = 0.5 * (X[r, c] + X[c, r])
-    return G, S
+    """(G, S): G = H P and S = ½(X + Xᵀ) for X = G Hᵀ + R (eq. 3.10)."""
+    G = H @ P
+    X = G @ H.T + R
+    return G, 0.5 * (X + X.T)
 
 
 @njit(cache=True)
@@ -169,61 +152,35 @@ def _update_core(P: np.ndarray, S: np.ndarray, z: np.ndarray, G: np.ndarray, H: 
                  gate: float, consider: np.ndarray) -> tuple[int, float, np.ndarray]:
     """The update of :func:`apply_update` with P changed in place: (status, NIS, δx) with status
     0 (S not positive definite), 1 (gated: NIS > ``gate`` ≥ 0), 2 (applied). EKF: ``H`` (m, n) and
-    Y = R; UKF: ``H`` 0×0, G = −Pxzᵀ and Y = S. ``consider``: n flags, or none (length 0)."""
+    Y = R; UKF: ``H`` 0×0, G = −Pxzᵀ and Y = S. ``consider``: n flags, or none (length 0).
+    The products are BLAS's (numba's @): the joint updates with carrier-phase ambiguities are
+    ~100 states × 30 rows."""
     m, n = G.shape
-    dx = np.zeros(n)
     L, ok = _cholesky(S)
     if not ok:
-        return 0, math.inf, dx
+        return 0, math.inf, np.zeros(n)
     W = np.empty((m, n + 1))  # L⁻¹ [z | G]: the NIS and the gain from one solve
-    for r in range(m):
-        W[r, 0] = z[r]
-        for j in range(n):
-            W[r, 1 + j] = G[r, j]
+    W[:, 0] = z
+    W[:, 1:] = G
     W = _solve_lower(L, W, False)
     nis = 0.0
     for r in range(m):
         nis += W[r, 0] * W[r, 0]
     if gate >= 0.0 and nis > gate:
-        return 1, nis, dx
+        return 1, nis, np.zeros(n)
     Kt = _solve_lower(L, W[:, 1:], True)  # Kᵀ = S⁻¹ G (m, n)
     if consider.shape[0]:
         for j in range(n):
             if consider[j]:
-                for r in range(m):
-                    Kt[r, j] = 0.0
-    B = P.copy()  # B = P − K G
-    for i in range(n):
-        for r in range(m):
-            k = Kt[r, i]
-            for j in range(n):
-                B[i, j] -= k * G[r, j]
-    C = np.empty((n, m))  # EKF: B Hᵀ − K R; UKF: Gᵀ − K S
-    for i in range(n):
-        for c in range(m):
-            v = 0.0
-            if H.shape[0]:
-                for k in range(n):
-                    v += B[i, k] * H[c, k]
-            else:
-                v = G[c, i]
-            for r in range(m):
-                v -= Kt[r, i] * Y[r, c]
-            C[i, c] = v
-    for i in range(n):  # P = B − C Kᵀ, symmetrized
-        for r in range(m):
-            c = C[i, r]
-            for j in range(n):
-                B[i, j] -= c * Kt[r, j]
+                Kt[:, j] = 0.0
+    K = np.ascontiguousarray(Kt.T)
+    B = P - K @ G  # B = P − K G
+    C = (B @ H.T if H.shape[0] else np.ascontiguousarray(G.T)) - K @ Y  # EKF: B Hᵀ − K R; UKF: Gᵀ − K S
+    B -= C @ Kt  # P = B − C Kᵀ, symmetrized
     for i in range(n):
         for j in range(n):
             P[i, j] = 0.5 * (B[i, j] + B[j, i])
-    for i in range(n):
-        v = 0.0
-        for r in range(m):
-            v += Kt[r, i] * z[r]
-        dx[i] = v
-    return 2, nis, dx
+    return 2, nis, K @ z
 
 
 PINV_RCOND = 1e-12  # eigenvalues of the unit-diagonal covariance below this × the largest count as zero
