@@ -25,6 +25,15 @@ def test_output_and_exit_handlers_survive_the_quick_exit():
     assert res.stdout.rstrip().endswith("handler ran")
 
 
+def test_a_running_thread_is_waited_for():
+    """A non-daemon thread still working when the command returns finishes first (the interpreter's
+    own exit waits for it too)."""
+    code = ("import threading, time; threading.Thread(target=lambda: (time.sleep(0.5), print('thread done'))).start(); "
+            + ENTRY)
+    res = _run(code, "--help")
+    assert res.returncode == 0 and res.stdout.rstrip().endswith("thread done")
+
+
 def test_bad_input_keeps_status_2_and_one_line(tmp_path):
     res = _run(ENTRY, "process", str(tmp_path / "missing.yaml"))
     assert res.returncode == 2

@@ -92,9 +92,11 @@ def entry() -> None:
     """The console command: :func:`main`, the exit handlers (atexit), then the process ends at once
     (``os._exit``). The interpreter's own teardown — freeing every module, numba's registries and
     its compiled code, one by one — took 0.3–0.8 s of each command, for memory the system takes back
-    anyway. Nothing is lost: outputs are written in ``with`` blocks and moved into place complete,
+    anyway. Nothing is lost: threads still running are waited for and the exit handlers run, as in
+    the interpreter's own exit; outputs are written in ``with`` blocks and moved into place complete,
     and the standard streams are flushed here. Other exceptions (bugs) leave as usual."""
     import atexit
+    import threading
 
     try:
         main()
@@ -103,6 +105,7 @@ def entry() -> None:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
         if exc.code is not None and not isinstance(exc.code, int):
             print(exc.code, file=sys.stderr)
+    threading._shutdown()  # what the interpreter's exit does first: join non-daemon threads
     atexit._run_exitfuncs()
     try:
         sys.stdout.flush()
