@@ -107,6 +107,11 @@ JUMP_MIN_S = 1.0
 FAR_MIN_S = 86400.0
 
 
+def _jump_s(step: float) -> float:
+    """The jump that splits a series into runs, for a median step ``step``."""
+    return max(JUMP_FACTOR * step, JUMP_MIN_S)
+
+
 def isolated_outliers(t: np.ndarray) -> np.ndarray:
     """Mask of isolated absurd time tags (finite ``t``, file order).
 
@@ -123,7 +128,7 @@ def isolated_outliers(t: np.ndarray) -> np.ndarray:
     d = np.diff(t)
     pos = d[d > 0]
     step = float(np.median(pos)) if pos.size else 0.0
-    jump = max(JUMP_FACTOR * step, JUMP_MIN_S)
+    jump = _jump_s(step)
     cuts = np.flatnonzero(np.abs(d) > jump) + 1
     if cuts.size == 0:
         return out
@@ -174,7 +179,7 @@ def monotonic_mask(t: np.ndarray, gap_factor: float = 1.9) -> tuple[np.ndarray, 
         dt = np.diff(t)
         if dt.min() > 0.0:
             step = float(np.median(dt))  # :func:`isolated_outliers`' step and the gaps' median interval
-            if not (dt > max(JUMP_FACTOR * step, JUMP_MIN_S)).any():  # no jump: no isolated outlier
+            if not (dt > _jump_s(step)).any():  # no jump: no isolated outlier
                 _gaps(t, dt, step, gap_factor, check)
                 return keep, check
     idx = np.flatnonzero(keep)
