@@ -125,7 +125,7 @@ def test_structured_covariance_step_equals_the_dense_products(states, coupling, 
     L = layout(states, coupling, **kw)
     rng = np.random.default_rng(7 * L.n)
     off, proc = L.offsets(), NOISE.params()
-    scratch = kernels._cov_scratch(L.n, off, proc)
+    scratch = kernels._cov_scratch(L.n, structural_pattern(off, proc, L.n))
     for _ in range(5):
         nav, dt = _nav(rng), rng.uniform(0.005, 0.05)
         acc = np.concatenate((rng.normal(0.0, 0.5, 3), rng.normal(0.0, 3.0, 3) + [0.0, 0.0, 9.8])) * dt
@@ -176,13 +176,13 @@ def test_propagate_equals_a_dense_numpy_reimplementation(states, coupling, kw):
     t_stops = (0.9123, t[-1])  # a stop inside sample 183, then the end
 
     nav, prev, P, phi = nav0.copy(), np.zeros(6), P0.copy(), np.eye(L.n)
-    cur, acc = np.zeros(kernels.N_CUR), np.zeros(6)
+    cur, acc, pattern = np.zeros(kernels.N_CUR), np.zeros(6), structural_pattern(off, proc, L.n)
     cur[kernels.C_K], cur[kernels.C_T] = 1, t[0]
     outs = (np.zeros(1), np.zeros((1, 10)), np.zeros((1, L.n), np.float32), np.zeros((1, 3, 3, 3), np.float32),
             np.zeros((1, 18), np.float32))
     for t_stop in t_stops:
-        kernels.propagate(t, dth, dv, t_stop, nav, prev, sens, P, off, proc, COV_DT, cur, acc, 1 << 62, *outs, phi,
-                          np.zeros((0, 0)))
+        kernels.propagate(t, dth, dv, t_stop, nav, prev, sens, P, off, proc, pattern, COV_DT, cur, acc, 1 << 62,
+                          *outs, phi, np.zeros((0, 0)))
 
     r_nav, r_prev, r_P, r_phi, r_acc = nav0.copy(), np.zeros(6), P0.copy(), np.eye(L.n), np.zeros(6)
     t_cur, cov_dt, k = t[0], 0.0, 1
@@ -230,12 +230,14 @@ def test_process_noise_accumulated_in_the_same_pass_equals_its_own_propagation()
             np.zeros((1, 18), np.float32))
     none = np.zeros((0, 0))
 
+    pattern = structural_pattern(off, proc, L.n)
+
     def run(P, q_acc):
         nav, prev, cur, acc = nav0.copy(), np.zeros(6), np.zeros(kernels.N_CUR), np.zeros(6)
         cur[kernels.C_K], cur[kernels.C_T] = 1, t[0]
         for t_stop in (0.7777, t[-1]):
-            kernels.propagate(t, dth, dv, t_stop, nav, prev, sens, P, off, proc, COV_DT, cur, acc, 1 << 62, *outs,
-                              none, q_acc)
+            kernels.propagate(t, dth, dv, t_stop, nav, prev, sens, P, off, proc, pattern, COV_DT, cur, acc,
+                              1 << 62, *outs, none, q_acc)
         return nav
 
     P_with, Q_with = P0.copy(), np.zeros((L.n, L.n))

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from insgnss_cli.estimation.process import error_dynamics, structural_pattern, transition_offset_into
+from insgnss_cli.estimation.process import error_dynamics, transition_offset_into
 from insgnss_cli.estimation.states import MIS_COL, MIS_ROW
 from insgnss_cli.nav.frames import quat_to_dcm_into
 from insgnss_cli.nav.strapdown import strapdown_into
@@ -112,14 +112,14 @@ def propagate_points_parallel(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarra
 
 
 @njit(cache=True)
-def _cov_scratch(n: int, off: np.ndarray, proc: np.ndarray) -> tuple:
+def _cov_scratch(n: int, pattern: np.ndarray) -> tuple:
     """Work arrays of :func:`_propagate_cov` for n states: F, Q_c, M = Φ − I, a product (n×n),
-    where F and M can be nonzero in this layout (``process.structural_pattern``), and r_e, C_b_e
+    where F and M can be nonzero in this layout (``pattern``: process.structural_pattern), and r_e, C_b_e
     and the mean rates ω_b, f_b of the step (arrays of their own: views of ``nav`` and ``acc``
     would cost a reference count each). F, Q_c and M start zeroed: entries outside the pattern
     stay zero."""
     return (np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)),
-            structural_pattern(off, proc, n), np.zeros(3), np.zeros((3, 3)), np.zeros(3), np.zeros(3))
+            pattern, np.zeros(3), np.zeros((3, 3)), np.zeros(3), np.zeros(3))
 
 
 @njit(cache=True)
@@ -191,18 +191,19 @@ def _propagate_cov(P: np.ndarray, scratch: tuple, off: np.ndarray, nav: np.ndarr
 @njit(cache=True)
 def propagate(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, t_stop: float, nav: np.ndarray,
               prev: np.ndarray, sens: np.ndarray, P: np.ndarray, off: np.ndarray, proc: np.ndarray,
-              cov_dt: float, cur: np.ndarray, acc: np.ndarray, out_every: int, out_t: np.ndarray,
+              pattern: np.ndarray, cov_dt: float, cur: np.ndarray, acc: np.ndarray, out_every: int, out_t: np.ndarray,
               out_nav: np.ndarray, out_pdiag: np.ndarray, out_pblk: np.ndarray, out_sens: np.ndarray,
               phi_acc: np.ndarray, q_acc: np.ndarray) -> None:
     """Advance the INS and P from the cursor to ``t_stop`` (or the last sample), writing an output
     row at every ``out_every``-th IMU sample (state, diag(P), the pos/vel/att 3×3 blocks of P);
+    ``pattern``: ``process.structural_pattern`` of ``off`` and ``proc`` (made once per run);
     Φ accumulates into ``phi_acc`` and the step's process noise into ``q_acc`` (see
     :func:`_propagate_cov`; 0×0 arrays when not wanted). When the row that fills ``out_t`` is
     written it returns at once, before ``t_stop`` (``cur[C_OUT]`` = the row count): the caller takes
     the rows, sets ``cur[C_OUT]`` to 0 and calls again with the same ``t_stop`` — the same result as
     one call (the pending covariance step waits in ``cur[C_COV_DT]`` and ``acc``)."""
     n = P.shape[0]
-    scratch = _cov_scratch(n, off, proc)
+    scratch = _cov_scratch(n, pattern)
     work = np.empty(6)
     k = int(cur[C_K])
     n_samples = t.shape[0]

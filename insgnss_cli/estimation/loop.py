@@ -29,6 +29,7 @@ from insgnss_cli.estimation.ekf import (
 )
 from insgnss_cli.estimation.initialize import Initial
 from insgnss_cli.estimation.measurements.epoch import Epoch
+from insgnss_cli.estimation.process import structural_pattern
 from insgnss_cli.estimation.smoother import NodeStore, sigma_cross_covariance
 from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.estimation.ukf import SigmaPoints, candidate_errors, candidates, ukf_innovation, ukf_weights
@@ -123,6 +124,7 @@ def filter_loop(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initi
     out_pblk = np.zeros((n_block, 3, 3, 3), np.float32)
     handed = 0  # rows handed on to ``rows``
     off = layout.offsets()
+    pattern = structural_pattern(off, proc, layout.n)  # where F and Φ − I can be nonzero, once per run
     consider = layout.consider_mask()  # Schmidt–Kalman consider states (never estimated)
     log = InnovationLog()
     sat_t, sat_n = [], []
@@ -154,7 +156,7 @@ def filter_loop(t: np.ndarray, dtheta: np.ndarray, dvel: np.ndarray, init: Initi
 
     def propagate(t_stop: float, phi_: np.ndarray = no_phi, q_: np.ndarray = no_phi) -> None:
         while True:  # the kernel returns early when the rows are full (handed on, then it goes on)
-            kernels.propagate(t, dtheta, dvel, t_stop, nav, prev, sens, P, off, proc, s.cov_dt_s, cur, acc,
+            kernels.propagate(t, dtheta, dvel, t_stop, nav, prev, sens, P, off, proc, pattern, s.cov_dt_s, cur, acc,
                               s.out_every, out_t, out_nav, out_pdiag, out_pblk, out_sens, phi_, q_)
             if rows is None or cur[kernels.C_OUT] < n_block:
                 return
