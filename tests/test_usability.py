@@ -436,3 +436,19 @@ def test_null_cells_say_why_in_markdown_and_console():
     assert "| Roll (deg) | — (no reference attitude) |" in md
     markdown, _ = report.comparison_table({"a": with_ref, "b": {}})
     assert "— (run failed)" in markdown and "— (no reference attitude)" in markdown
+
+
+def test_runs_of_all_zero_imu_samples_are_doubted_single_zeros_are_legal():
+    """A run of ≥ 10 samples with all six increments exactly 0 (a dropout filled with zeros) is found, the
+    longest one; a zero axis, a single all-zero sample or a run of 9 is a legal reading."""
+    from insgnss_cli.pipeline.inputs import _longest_zero_run
+
+    rng = np.random.default_rng(3)
+    dth, dv = rng.normal(0, 1e-4, (1000, 3)), rng.normal(0, 1e-2, (1000, 3)) + [0, 0, 0.049]
+    dth[:, 1] = 0.0  # one axis reads exactly 0 throughout
+    dth[100], dv[100] = 0.0, 0.0  # one all-zero sample
+    dth[200:209], dv[200:209] = 0.0, 0.0  # 9 in a row
+    assert _longest_zero_run(dth, dv) is None
+    dth[500:512], dv[500:512] = 0.0, 0.0
+    dth[700:740], dv[700:740] = 0.0, 0.0
+    assert _longest_zero_run(dth, dv) == (700, 40)

@@ -59,6 +59,21 @@ def _sources(t: TrialSources) -> Sources:
     )  # fmt: skip
 
 
+ZERO_RUN_SAMPLES = 10  # consecutive samples with all six increments exactly 0 that are doubted
+
+
+def _longest_zero_run(dth: np.ndarray, dv: np.ndarray) -> tuple[int, int] | None:
+    """(first index, length) of the longest run of at least :data:`ZERO_RUN_SAMPLES` samples whose six
+    increments are all exactly 0, or None. One zero axis, or one zero sample, is a legal reading."""
+    zero = ~(dth.any(axis=1) | dv.any(axis=1))
+    if np.count_nonzero(zero) < ZERO_RUN_SAMPLES:
+        return None
+    edges = np.diff(np.concatenate(([0], zero.view(np.int8), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    i = int(np.argmax(ends - starts))
+    return (int(starts[i]), int(ends[i] - starts[i])) if ends[i] - starts[i] >= ZERO_RUN_SAMPLES else None
+
+
 def imu_in_body(trial: Trial, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """IMU increments rotated into the body frame; short gaps bridged, long ones refused."""
     imu = trial["imu"]
@@ -99,6 +114,13 @@ def imu_in_body(trial: Trial, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.n
     bad = ~finite | absurd
     if bad.any():  # (else the trial's arrays themselves: no copy of the increments)
         t, dth, dv = t[~bad], dth[~bad], dv[~bad]
+    zero_run = _longest_zero_run(dth, dv)
+    if zero_run is not None:
+        k, n = zero_run
+        window.setdefault("warnings", []).append(
+            f"imu: {n} samples in a row ({t[k + n - 1] - t[k]:.3f} s from t = {t[k] - t[0]:.3f} s) have every "
+            "increment exactly 0 — an accelerometer under gravity never reads 0 on all axes: a sensor dropout "
+            "filled with zeros? Kept as they are (the solution drifts over them)")
     if len(t) < 100:
         raise InputError(f"only {len(t)} IMU samples", str(trial.path))
     if any(cfg.imu.mounting_rpy_deg):
