@@ -110,6 +110,7 @@ def start_numba() -> None:
 
     with quiet_gc("numba registries"):
         preload_blas()
+        lock_cache_files()
         try:
             from numba.core import entrypoints
             from numba.core.registry import cpu_target
@@ -121,3 +122,45 @@ def start_numba() -> None:
         except (ImportError, AttributeError):  # another numba layout: the first compiled call does it
             pass
 
+
+
+def _locked(method, mode: int):
+    """``method`` of numba's cache file object run under ``fcntl.flock(mode)`` on a lock file in
+    its cache folder (unlocked when the lock file cannot be opened: a read-only cache)."""
+    import fcntl
+    import functools
+
+    @functools.wraps(method)
+    def call(self, *args):
+        try:
+            lock = open(os.path.join(self._cache_path, ".insgnss.lock"), "a")
+        except OSError:
+            return method(self, *args)
+        with lock:
+            fcntl.flock(lock, mode)
+            return method(self, *args)
+
+    return call
+
+
+def lock_cache_files() -> bool:
+    """numba's cache index and data files read and written under a lock, so that processes
+    compiling at the same time (the two of the warm-up, workers on a cold cache) keep them
+    consistent. numba saves a kernel as: read the index, give a new signature the next free data
+    file number, write the index, then the data file; two writers unlocked can give two signatures
+    the same number, so one index entry would load the other's machine code. Saves hold the lock
+    exclusive, loads shared. False (numba as it is) without ``fcntl`` or with another numba layout."""
+    try:
+        import fcntl
+
+        from numba.core.caching import IndexDataCacheFile
+    except ImportError:
+        return False
+    if getattr(IndexDataCacheFile, "insgnss_locked", False):
+        return True
+    if not all(hasattr(IndexDataCacheFile, name) for name in ("save", "load", "_load_index", "_save_index")):
+        return False
+    IndexDataCacheFile.save = _locked(IndexDataCacheFile.save, fcntl.LOCK_EX)
+    IndexDataCacheFile.load = _locked(IndexDataCacheFile.load, fcntl.LOCK_SH)
+    IndexDataCacheFile.insgnss_locked = True
+    return True

@@ -5,19 +5,25 @@ the first run (or this step) compiles afresh instead of running stale code.
 
 numba compiles each kernel on its first call and keeps the machine code in its on-disk cache;
 without this step the first ``insgnss process`` after an install spends most of its time
-compiling. The warm-up runs the real commands on a 40 s simulated drive in a temporary folder —
-simulate (NovAtel and RINEX writers, a base station), convert of both, SPP, RTK, and ``process`` as EKF and UKF,
-loosely and tightly coupled, with the smoother — so every kernel is compiled with the argument
-types the commands use (a kernel called with other types would compile again). The GNSS antenna
-model (estimation/measurements/antenna.py) has one signature for every variant, LC and TC, EKF
-and UKF, carrier phase: the first ``process`` compiles it.
+compiling. The warm-up runs the real commands in a temporary folder, so every kernel is compiled
+with the argument types the commands use (a kernel called with other types would compile again):
+on a 40 s simulated drive simulate (NovAtel and RINEX writers, a base station), convert of the
+RINEX, SPP, RTK and ``process`` tightly coupled as EKF and UKF; on 40 s of KF-GINS text of an IMU
+at rest ``process`` loosely coupled as EKF and UKF, with the smoother. The two halves share no
+input, so with two cores they run in two processes (the filters' half compiles the kernels the
+tightly coupled runs share with it, which wait for it). The GNSS antenna model
+(estimation/measurements/antenna.py) has one signature for every variant, LC and TC, EKF and UKF,
+carrier phase: the first ``process`` compiles it.
 """
 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 SCENARIO = {
@@ -31,17 +37,77 @@ SCENARIO = {
     "outputs": {"adis": True, "rawimusx": False, "trial": True, "rinex": True},
 }  # fmt: skip
 
-VARIANTS = (("ekf", "lc", 15), ("ekf", "tc", 17), ("ukf", "lc", 15), ("ukf", "tc", 17))
+FILTERS = (("ekf", 15), ("ukf", 15))  # loosely coupled, from text sources
+COUPLED = (("ekf", 17), ("ukf", 17))  # tightly coupled, on the simulated trial
+REST_S, IMU_HZ, LAT_DEG, H_M = 40.0, 100, 45.07, 240.0  # the filters' drive: a level IMU at rest
+SOW0, GPS_WEEK = 345600.0, 2300
+DONE = "warm-up.txt"  # written into the cache folder when the warm-up has finished
 
 
-def warm(folder: Path) -> list[str]:
-    """Run every compiled path once in ``folder``; the steps done."""
+def write_rest_text(folder: Path) -> tuple[Path, Path]:
+    """KF-GINS IMU and GNSS text of a level IMU at rest, facing north (FRD = NED): the increments of
+    the specific force (0, 0, −g) and of the Earth's rate (ω cos φ, 0, −ω sin φ), with a little noise,
+    and a fix at the same place every second."""
+    import numpy as np
+
+    from insgnss_cli.nav.earth import OMEGA_IE, normal_gravity
+
+    lat = np.radians(LAT_DEG)
+    dt = 1.0 / IMU_HZ
+    n = int(REST_S * IMU_HZ)
+    rng = np.random.default_rng(1)
+    w = np.array([OMEGA_IE * np.cos(lat), 0.0, -OMEGA_IE * np.sin(lat)])
+    f = np.array([0.0, 0.0, -float(normal_gravity(lat, H_M))])
+    dtheta = w * dt + rng.normal(0.0, 2e-6, (n, 3))
+    dvel = f * dt + rng.normal(0.0, 2e-4, (n, 3))
+    t = SOW0 + dt * np.arange(n)
+    imu, gnss = folder / "rest_imu.txt", folder / "rest_gnss.txt"
+    np.savetxt(imu, np.column_stack((t, dtheta, dvel)), fmt="%.9f %.10e %.10e %.10e %.10e %.10e %.10e")
+    t_fix = SOW0 + np.arange(1.0, REST_S)
+    fixes = np.column_stack((t_fix, np.full(t_fix.size, LAT_DEG), np.full(t_fix.size, 7.69), np.full(t_fix.size, H_M),
+                             np.full((t_fix.size, 3), 0.02)))
+    np.savetxt(gnss, fixes, fmt="%.9f %.10f %.10f %.4f %.4f %.4f %.4f")
+    return imu, gnss
+
+
+def warm_filters(folder: Path) -> list[str]:
+    """The filters' kernels: ``process`` as EKF and UKF, loosely coupled, from KF-GINS text sources
+    (:func:`write_rest_text`; the text tables' reader too). Needs no simulator, so it runs beside
+    :func:`warm_gnss`."""
     import yaml
 
+    from insgnss_cli.config import load_config
+    from insgnss_cli.pipeline import run
+
+    folder.mkdir(parents=True, exist_ok=True)
+    imu, gnss = write_rest_text(folder)
+    config = folder / "rest.yaml"
+    config.write_text(yaml.safe_dump({
+        "trial": {"imu_text": {"path": str(imu), "format": "kf-gins"},
+                  "gnss_text": {"path": str(gnss), "format": "kf-gins"}, "gps_week": GPS_WEEK},
+        "gnss": {"source": "text"}, "reference": "none",
+        "alignment": {"mode": "static", "heading_deg": 0.0, "static_span_s": 15.0}, "output": {"plots": False}}))
+    steps = []
+    for kind, states in FILTERS:
+        cfg, _ = load_config(config, [f"filter.kind={kind}", "filter.coupling=lc", f"filter.states={states}",
+                                      f"output.dir={folder / f'{kind}_lc'}"])
+        run(cfg)
+        steps.append(f"process {kind} lc")
+    return steps
+
+
+def warm_gnss(folder: Path, filters_done: Callable[[], list[str]]) -> list[str]:
+    """The GNSS side: simulate (NovAtel and RINEX writers, a base station), convert of the RINEX,
+    SPP, RTK; then, once ``filters_done`` returns (their shared kernels are in the cache),
+    ``process`` tightly coupled as EKF and UKF on the simulated trial."""
+    import yaml
+
+    from insgnss_cli.commands.rtk import rtk_config
     from insgnss_cli.commands.spp import run_spp
     from insgnss_cli.config import load_config
     from insgnss_cli.convert import Sources, convert
     from insgnss_cli.pipeline import run
+    from insgnss_cli.pipeline.rtk import run_trial
     from insgnss_cli.simulate.run import run_scenario
     from insgnss_cli.simulate.scenario import Scenario
     from insgnss_cli.store import Trial
@@ -50,44 +116,71 @@ def warm(folder: Path) -> list[str]:
     sim = folder / "sim"
     run_scenario(parse_model(Scenario, SCENARIO, "warm-up scenario"), sim)
     steps = ["simulate"]
-    from insgnss_cli.decode.text import read_imu_text
-
-    imu_text = folder / "kf_gins_imu.txt"  # the text readers' compiled table reader (decode/fastfloat.py)
-    imu_text.write_text("".join(f"{100.0 + 0.005 * k:.3f} 1e-5 2e-5 3e-5 0.01 0.02 0.049\n" for k in range(400)))
-    read_imu_text(imu_text, "kf-gins", 2300)
-    steps.append("text tables")
     if (sim / "receiver.obs").exists():
         convert(Sources(novatel=[sim / "receiver.obs", sim / "receiver.nav"], adis=sim / "imu.adis"),
                 folder / "rinex.h5")
         steps.append("convert RINEX")
     run_spp(Trial(sim / "trial.h5"))
     steps.append("spp")
-    from insgnss_cli.commands.rtk import rtk_config
-    from insgnss_cli.pipeline.rtk import run_trial
-
     run_trial(Trial(sim / "trial.h5"), rtk_config([]), "kinematic")
     steps.append("rtk")
+    steps += filters_done()
     config = folder / "warm.yaml"
     config.write_text(yaml.safe_dump({"trial": str(sim / "trial.h5"), "alignment": {"static_span_s": 15.0},
                                       "output": {"plots": False}}))
-    for kind, coupling, states in VARIANTS:
-        cfg, _ = load_config(config, [f"filter.kind={kind}", f"filter.coupling={coupling}",
-                                      f"filter.states={states}", f"output.dir={folder / f'{kind}_{coupling}'}"])
+    for kind, states in COUPLED:
+        cfg, _ = load_config(config, [f"filter.kind={kind}", "filter.coupling=tc", f"filter.states={states}",
+                                      f"output.dir={folder / f'{kind}_tc'}"])
         run(cfg)
-        steps.append(f"process {kind} {coupling}")
+        steps.append(f"process {kind} tc")
     return steps
 
 
+def warm(folder: Path, cores: int = 1) -> list[str]:
+    """Run every compiled path once in ``folder``; the steps done. With two cores or more the
+    filters (:func:`warm_filters`) compile in a second process beside the GNSS side
+    (:func:`warm_gnss`); numba's cache files are written under a lock (numba_cache.lock_cache_files)."""
+    from insgnss_cli.numba_cache import lock_cache_files
+
+    lock_cache_files()
+    if cores < 2:
+        return warm_gnss(folder, lambda: warm_filters(folder / "filters"))
+    child = subprocess.Popen([sys.executable, "-m", "insgnss_cli.warmup", "--filters", str(folder / "filters")],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def filters_done() -> list[str]:
+        out, err = child.communicate()
+        if child.returncode != 0:
+            raise RuntimeError(f"the warm-up of the filters failed (exit {child.returncode}):\n{err.strip()}")
+        return out.strip().splitlines()[-1].split(", ")
+
+    try:
+        return warm_gnss(folder, filters_done)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+
+
 def main() -> None:
+    if sys.argv[1:2] == ["--filters"]:  # the second process of warm()
+        from insgnss_cli.numba_cache import lock_cache_files
+
+        lock_cache_files()
+        print(", ".join(warm_filters(Path(sys.argv[2]))), flush=True)
+        return
     t0 = time.perf_counter()
     print("compiling kernels, once per install ...", flush=True)
-    os.environ.setdefault("NUMBA_NUM_THREADS", str(min(2, os.cpu_count() or 1)))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    os.environ.setdefault("NUMBA_NUM_THREADS", str(min(2, cores)))
     with tempfile.TemporaryDirectory(prefix="insgnss-warmup-") as tmp:
-        steps = warm(Path(tmp))
-    print(f"compiled in {time.perf_counter() - t0:.0f} s ({', '.join(steps)})", flush=True)
+        steps = warm(Path(tmp), cores)
+    done = f"compiled in {time.perf_counter() - t0:.0f} s ({', '.join(steps)})"
+    print(done, flush=True)
     from insgnss_cli.numba_cache import OWNED, prune
 
     for folder in OWNED:  # kernels of other source versions are never used again
+        (folder / DONE).write_text(done + "\n")
         for old in prune(folder):
             print(f"removed the kernels of another source version: {old}", flush=True)
 
