@@ -66,7 +66,7 @@ def test_triangular_solve_equals_the_general_solve():
     A = rng.normal(size=(12, 12))
     L = np.linalg.cholesky(A @ A.T + 12 * np.eye(12))
     B = rng.normal(size=(12, 5))
-    np.testing.assert_allclose(_solve_lower(L, B), np.linalg.solve(L, B), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(_solve_lower(L, B, False), np.linalg.solve(L, B), rtol=0, atol=1e-12)
     np.testing.assert_allclose(_solve_lower(L, B[:, 1:], transposed=True), np.linalg.solve(L.T, B[:, 1:]),
                                rtol=0, atol=1e-12)
 

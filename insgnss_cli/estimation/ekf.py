@@ -92,7 +92,7 @@ class Innovation:
 
 
 @njit(cache=True)
-def _solve_lower(L: np.ndarray, B: np.ndarray, transposed: bool = False) -> np.ndarray:
+def _solve_lower(L: np.ndarray, B: np.ndarray, transposed: bool) -> np.ndarray:
     """L⁻¹ B, or L⁻ᵀ B when ``transposed``, for a Cholesky factor L (m, m; lower, positive
     diagonal) and B (m, k): forward or back substitution, no second factorization."""
     m = L.shape[0]
@@ -136,7 +136,7 @@ def _cholesky_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
     L, ok = _cholesky(A)
     if not ok:
         return B, False
-    return _solve_lower(L, _solve_lower(L, B), True), True
+    return _solve_lower(L, _solve_lower(L, B, False), True), True
 
 
 @njit(cache=True)
@@ -160,15 +160,17 @@ def _update_core(P: np.ndarray, S: np.ndarray, z: np.ndarray, G: np.ndarray, H: 
     if not ok:
         return 0, math.inf, np.zeros(n)
     W = np.empty((m, n + 1))  # L⁻¹ [z | G]: the NIS and the gain from one solve
-    W[:, 0] = z
-    W[:, 1:] = G
+    for r in range(m):
+        W[r, 0] = z[r]
+        for j in range(n):
+            W[r, 1 + j] = G[r, j]
     W = _solve_lower(L, W, False)
     nis = 0.0
     for r in range(m):
         nis += W[r, 0] * W[r, 0]
     if gate >= 0.0 and nis > gate:
         return 1, nis, np.zeros(n)
-    Kt = _solve_lower(L, W[:, 1:], True)  # Kᵀ = S⁻¹ G (m, n)
+    Kt = np.ascontiguousarray(_solve_lower(L, W, True)[:, 1:])  # Kᵀ = S⁻¹ G (m, n); columns solved apart
     if consider.shape[0]:
         for j in range(n):
             if consider[j]:
@@ -276,27 +278,36 @@ def feedback_into(nav: np.ndarray, sens: np.ndarray, dx: np.ndarray, off: np.nda
     states are the errors left in the compensated output (see ``states``). ``off`` =
     :meth:`StateLayout.offsets` (compiled: the UKF applies it to every sigma point)."""
     p, v, a = off[I_POS], off[I_VEL], off[I_ATT]
-    nav[0:3] -= dx[p : p + 3]
-    nav[3:6] -= dx[v : v + 3]
+    # element by element here and in error_into: a slice assignment would compile numba's
+    # shape-mismatch message (string formatting) into the kernel, ~1 s of the install's compilation
+    for t in range(3):
+        nav[t] -= dx[p + t]
+        nav[3 + t] -= dx[v + t]
     # Ĉ = (I + [ψ×]) C  →  C = (I − [ψ×]) Ĉ: rotate the e-frame side by −ψ
-    nav[6:10] = quat_normalize(quat_multiply(rotvec_to_quat(-dx[a : a + 3]), nav[6:10]))
+    q = quat_normalize(quat_multiply(rotvec_to_quat(-dx[a : a + 3]), nav[6:10]))
+    for t in range(4):
+        nav[6 + t] = q[t]
     # f̂ = (f̃ − b̂Δt)/(1 + ŝ): removing a residual x_b from f̂ means b̂ += x_b (1 + ŝ)
     for block, i, s in ((I_BA, 0, 12), (I_BG, 3, 15), (I_BA_TON, 6, 12), (I_BG_TON, 9, 15)):
         o = off[block]
         if o >= 0:
-            sens[i : i + 3] += dx[o : o + 3] * (1.0 + sens[s : s + 3])
+            for t in range(3):
+                sens[i + t] += dx[o + t] * (1.0 + sens[s + t])
     for block, i in ((I_SA, 12), (I_SG, 15)):
         o = off[block]
         if o >= 0:
-            sens[i : i + 3] = (1.0 + sens[i : i + 3]) * (1.0 + dx[o : o + 3]) - 1.0
+            for t in range(3):
+                sens[i + t] = (1.0 + sens[i + t]) * (1.0 + dx[o + t]) - 1.0
     for block, i in ((I_MA, 18), (I_MG, 24)):  # f̂ = x − M̂x: a residual M_r leaves (M − M̂) = M_r
         o = off[block]
         if o >= 0:
-            sens[i : i + 6] += dx[o : o + 6]
+            for t in range(6):
+                sens[i + t] += dx[o + t]
     for block, i, k in ((I_LEVER, PAR_LEVER, 3), (I_DT, PAR_DT, 1), (I_MOUNT, PAR_MOUNT, 3)):
         o = off[block]  # estimated parameters (states.py): p̂ ← p̂ − δp
         if o >= 0:
-            sens[i : i + k] -= dx[o : o + k]
+            for t in range(k):
+                sens[i + t] -= dx[o + t]
 
 
 def feedback(nav: np.ndarray, sens: np.ndarray, dx: np.ndarray, layout: StateLayout) -> None:
@@ -311,25 +322,31 @@ def error_into(nav: np.ndarray, sens: np.ndarray, nav_true: np.ndarray, sens_tru
     of :func:`feedback_into` (used to express sigma points relative to the nominal state); written
     into the blocks of ``dx`` that ``off`` names."""
     p, v, a = off[I_POS], off[I_VEL], off[I_ATT]
-    dx[p : p + 3] = nav[0:3] - nav_true[0:3]
-    dx[v : v + 3] = nav[3:6] - nav_true[3:6]
-    dx[a : a + 3] = -quat_to_rotvec(quat_multiply(nav_true[6:10], quat_conjugate(nav[6:10])))
+    psi = quat_to_rotvec(quat_multiply(nav_true[6:10], quat_conjugate(nav[6:10])))
+    for t in range(3):
+        dx[p + t] = nav[t] - nav_true[t]
+        dx[v + t] = nav[3 + t] - nav_true[3 + t]
+        dx[a + t] = -psi[t]
     for block, i, s in ((I_BA, 0, 12), (I_BG, 3, 15), (I_BA_TON, 6, 12), (I_BG_TON, 9, 15)):
         o = off[block]
         if o >= 0:
-            dx[o : o + 3] = (sens_true[i : i + 3] - sens[i : i + 3]) / (1.0 + sens[s : s + 3])
+            for t in range(3):
+                dx[o + t] = (sens_true[i + t] - sens[i + t]) / (1.0 + sens[s + t])
     for block, i in ((I_SA, 12), (I_SG, 15)):
         o = off[block]
         if o >= 0:
-            dx[o : o + 3] = (1.0 + sens_true[i : i + 3]) / (1.0 + sens[i : i + 3]) - 1.0
+            for t in range(3):
+                dx[o + t] = (1.0 + sens_true[i + t]) / (1.0 + sens[i + t]) - 1.0
     for block, i in ((I_MA, 18), (I_MG, 24)):
         o = off[block]
         if o >= 0:
-            dx[o : o + 6] = sens_true[i : i + 6] - sens[i : i + 6]
+            for t in range(6):
+                dx[o + t] = sens_true[i + t] - sens[i + t]
     for block, i, k in ((I_LEVER, PAR_LEVER, 3), (I_DT, PAR_DT, 1), (I_MOUNT, PAR_MOUNT, 3)):
         o = off[block]
         if o >= 0:
-            dx[o : o + k] = sens[i : i + k] - sens_true[i : i + k]
+            for t in range(k):
+                dx[o + t] = sens[i + t] - sens_true[i + t]
 
 
 def error_between(nav: np.ndarray, sens: np.ndarray, nav_true: np.ndarray, sens_true: np.ndarray,

@@ -184,7 +184,9 @@ def _propagate_cov(P: np.ndarray, scratch: tuple, off: np.ndarray, nav: np.ndarr
         _sandwich(q_acc, A, M, pattern, Qc, dt)
     if phi_acc.shape[0] == n:
         _phi_times_into(A, M, pattern, phi_acc)
-        phi_acc[:, :] = A
+        for i in range(n):  # element by element: see ekf.feedback_into
+            for j in range(n):
+                phi_acc[i, j] = A[i, j]
     acc[:] = 0.0
 
 

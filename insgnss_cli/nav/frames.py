@@ -77,12 +77,13 @@ def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return out
 
 
+_CONJUGATE = np.array([1.0, -1.0, -1.0, -1.0])
+
+
 @njit(cache=True)
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
     """Conjugate (= inverse for unit quaternions) ``[w, -x, -y, -z]``."""
-    out = q.copy()
-    out[..., 1:] = -q[..., 1:]
-    return out
+    return q * _CONJUGATE  # exact: a product by ±1 (no slice assignment: see ekf.feedback_into)
 
 
 @njit(cache=True)
