@@ -76,9 +76,6 @@ def warm_filters(folder: Path) -> list[str]:
     :func:`warm_gnss`."""
     import yaml
 
-    from insgnss_cli.config import load_config
-    from insgnss_cli.pipeline import run
-
     folder.mkdir(parents=True, exist_ok=True)
     imu, gnss = write_rest_text(folder)
     config = folder / "rest.yaml"
@@ -87,12 +84,20 @@ def warm_filters(folder: Path) -> list[str]:
                   "gnss_text": {"path": str(gnss), "format": "kf-gins"}, "gps_week": GPS_WEEK},
         "gnss": {"source": "text"}, "reference": "none",
         "alignment": {"mode": "static", "heading_deg": 0.0, "static_span_s": 15.0}, "output": {"plots": False}}))
+    return _process(config, "lc", FILTERS, folder)
+
+
+def _process(config: Path, coupling: str, variants: tuple, folder: Path) -> list[str]:
+    """``process`` of ``config`` with ``coupling`` for each (kind, states) of ``variants``."""
+    from insgnss_cli.config import load_config
+    from insgnss_cli.pipeline import run
+
     steps = []
-    for kind, states in FILTERS:
-        cfg, _ = load_config(config, [f"filter.kind={kind}", "filter.coupling=lc", f"filter.states={states}",
-                                      f"output.dir={folder / f'{kind}_lc'}"])
+    for kind, states in variants:
+        cfg, _ = load_config(config, [f"filter.kind={kind}", f"filter.coupling={coupling}", f"filter.states={states}",
+                                      f"output.dir={folder / f'{kind}_{coupling}'}"])
         run(cfg)
-        steps.append(f"process {kind} lc")
+        steps.append(f"process {kind} {coupling}")
     return steps
 
 
@@ -104,9 +109,7 @@ def warm_gnss(folder: Path, filters_done: Callable[[], list[str]]) -> list[str]:
 
     from insgnss_cli.commands.rtk import rtk_config
     from insgnss_cli.commands.spp import run_spp
-    from insgnss_cli.config import load_config
     from insgnss_cli.convert import Sources, convert
-    from insgnss_cli.pipeline import run
     from insgnss_cli.pipeline.rtk import run_trial
     from insgnss_cli.simulate.run import run_scenario
     from insgnss_cli.simulate.scenario import Scenario
@@ -128,12 +131,7 @@ def warm_gnss(folder: Path, filters_done: Callable[[], list[str]]) -> list[str]:
     config = folder / "warm.yaml"
     config.write_text(yaml.safe_dump({"trial": str(sim / "trial.h5"), "alignment": {"static_span_s": 15.0},
                                       "output": {"plots": False}}))
-    for kind, states in COUPLED:
-        cfg, _ = load_config(config, [f"filter.kind={kind}", "filter.coupling=tc", f"filter.states={states}",
-                                      f"output.dir={folder / f'{kind}_tc'}"])
-        run(cfg)
-        steps.append(f"process {kind} tc")
-    return steps
+    return steps + _process(config, "tc", COUPLED, folder)
 
 
 def warm(folder: Path, cores: int = 1) -> list[str]:

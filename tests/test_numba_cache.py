@@ -120,12 +120,12 @@ def test_after_the_warm_up_its_commands_compile_nothing():
     if not (folder / DONE).is_file():
         pytest.skip(f"no finished warm-up of these sources in {folder}")
     before = _cache_files(folder)
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(folder)}
     code = """
 import tempfile
 from pathlib import Path
-from insgnss_cli import warmup  # first: it sets NUMBA_CACHE_DIR before numba reads it
 from numba.core import event
+from insgnss_cli import warmup
 
 compiled = []
 
