@@ -3,11 +3,11 @@
 Modes (``alignment.mode``):
 
 * ``static`` — level on the first ``static_span_s`` of IMU data (eqs 2.47–2.48; refuses when the
-  IMU moves), estimate the gyro bias from the same span (mean rate minus the vertical Earth
-  rate; the unknown heading leaves the horizontal Earth rate ω_ie·cos(lat) in the horizontal
-  axes, see :func:`static_gyro_bias_cov`), then take the heading
-  from the first GNSS velocity with speed ≥ ``min_speed_m_s`` (eq. 2.53) unless
-  ``heading_deg`` is given;
+  IMU moves), estimate the gyro bias from the same span (mean rate minus the Earth rate: with
+  ``heading_deg`` given all of it, else its vertical part, the unknown heading leaving the
+  horizontal Earth rate ω_ie·cos(lat) in the horizontal axes, see :func:`static_gyro_bias_cov`),
+  then take the heading from the first GNSS velocity with speed ≥ ``min_speed_m_s`` (eq. 2.53)
+  unless ``heading_deg`` is given;
 * ``kinematic`` — no static span: roll = pitch = 0 (σ ≥ 5°), heading from GNSS velocity;
 * ``given`` — roll/pitch/heading from the config, starting at the first GNSS epoch;
 * ``reference`` — position, velocity and attitude from the reference at the alignment epoch:
@@ -33,7 +33,7 @@ from insgnss_cli.estimation.measurements.lc import LcMeasurement
 from insgnss_cli.estimation.states import StateLayout
 from insgnss_cli.nav.alignment import kinematic_heading, level
 from insgnss_cli.nav.earth import OMEGA_IE, C_e_l, ecef_to_geodetic
-from insgnss_cli.nav.frames import euler_to_q_b_e, quat_to_dcm
+from insgnss_cli.nav.frames import euler_to_C_b_l, euler_to_q_b_e, quat_to_dcm
 
 DEG = math.pi / 180.0
 
@@ -96,7 +96,8 @@ def initialize(t_imu: np.ndarray, dtheta_b: np.ndarray, dvel_b: np.ndarray, meas
     if cfg.mode == "static":
         roll, pitch = lev.roll, lev.pitch
         t_min = lev.t_end
-        bg_static = _static_gyro_bias(t_imu, dtheta_b, lev, meas)
+        heading_at_rest = None if cfg.heading_deg is None else (cfg.heading_deg + cfg.heading_error_deg) * DEG
+        bg_static = _static_gyro_bias(t_imu, dtheta_b, lev, meas, heading_at_rest)
         static_f_b = lev.f_b
         info.update({"static_span_s": cfg.static_span_s, "roll_deg": math.degrees(roll),
                      "pitch_deg": math.degrees(pitch), "gyro_bias_deg_h": list(np.degrees(bg_static) * 3600)})
@@ -159,33 +160,42 @@ def _reference_position_velocity(init: Initial, t_imu: np.ndarray, reference: di
     init.info.update({"position_velocity_from": "reference"})
 
 
-def _static_gyro_bias(t: np.ndarray, dtheta_b: np.ndarray, lev, meas: list[LcMeasurement]) -> np.ndarray:
-    """Mean gyro rate over the leveling span minus the Earth rate's vertical part (body z)."""
+def _static_gyro_bias(t: np.ndarray, dtheta_b: np.ndarray, lev, meas: list[LcMeasurement],
+                      heading: float | None) -> np.ndarray:
+    """Mean gyro rate over the leveling span minus the Earth rate ω_ie^b = C_b_lᵀ ω_ie^l, with
+    ω_ie^l = ω_ie (0, cos φ, sin φ) (ENU) when the ``heading`` at rest is known, else its vertical
+    part ω_ie (0, 0, sin φ) alone, which C_b_lᵀ maps without the heading."""
     sel = (t > lev.t_start) & (t <= lev.t_end)
     w = dtheta_b[sel].sum(axis=0) / (lev.t_end - lev.t_start)
     lat = ecef_to_geodetic(meas[0].r_e[None, :])[0][0] if meas else 0.0
-    up_b = np.array([-math.cos(lev.pitch) * math.sin(lev.roll), math.sin(lev.pitch),
-                     math.cos(lev.pitch) * math.cos(lev.roll)])  # fmt: skip
-    return w - OMEGA_IE * math.sin(lat) * up_b
+    north = 0.0 if heading is None else OMEGA_IE * math.cos(lat)
+    C_b_l = euler_to_C_b_l(lev.roll, lev.pitch, 0.0 if heading is None else heading)
+    return w - C_b_l.T @ np.array([0.0, north, OMEGA_IE * math.sin(lat)])
 
 
 def static_gyro_bias_cov(f_b: np.ndarray, lat: float, span_s: float, arw: float, bg_sigma: float,
-                         bg_tau_s: float) -> np.ndarray:
+                         bg_tau_s: float, heading_sigma: float | None = None,
+                         east_b: np.ndarray | None = None) -> np.ndarray:
     """1σ covariance (3×3, body) of the error of :func:`_static_gyro_bias`, the mean rate over a
-    static span of ``span_s`` minus the vertical Earth rate:
+    static span of ``span_s`` minus the Earth rate:
 
     * white noise: ARW²/T per axis (the mean of T seconds of rate noise);
     * in-run bias drift: the Gauss–Markov bias (σ, τ) moves during the span, its span mean differs
       from its value at the end by var ≈ (2σ²/τ)·T/3 (random-walk approximation, T ≪ τ);
-    * the horizontal Earth rate ω_ie·cos(lat), left in because the heading is unknown while
-      static: it lies in the level plane (⊥ the mean specific force), at an unknown azimuth —
-      variance (ω_ie·cos lat)²/2 per level axis, none along the vertical.
+    * the horizontal Earth rate ω_ie·cos(lat): when the heading at rest is unknown it is left in,
+      in the level plane (⊥ the mean specific force) at an unknown azimuth — variance
+      (ω_ie·cos lat)²/2 per level axis, none along the vertical; when the heading is given with
+      σ ``heading_sigma`` it is taken out, and a heading error δψ leaves ω_ie·cos(lat)·δψ along
+      the level east axis (``east_b``, body) — variance (ω_ie·cos lat·σ_ψ)² along it.
 
     The estimate is of the whole bias (turn-on + in-run) at the end of the span, so with 27/29
     states the turn-on state carries −(in-run) (:func:`_state_at`).
     """
     u = np.asarray(f_b, dtype=float) / np.linalg.norm(f_b)
     white = arw**2 / span_s + 2.0 * bg_sigma**2 * span_s / (3.0 * bg_tau_s)
+    if heading_sigma is not None:
+        e = np.asarray(east_b, dtype=float)
+        return white * np.eye(3) + (OMEGA_IE * math.cos(lat) * heading_sigma) ** 2 * np.outer(e, e)
     horizontal = 0.5 * (OMEGA_IE * math.cos(lat)) ** 2
     return white * np.eye(3) + horizontal * (np.eye(3) - np.outer(u, u))
 
@@ -243,7 +253,10 @@ def _state_at(t_imu, meas: LcMeasurement, roll, pitch, heading, heading_sigma, b
         P[layout["ma"], layout["ma"]] = np.eye(6) * errors.ma_sigma**2
         P[layout["mg"], layout["mg"]] = np.eye(6) * errors.mg_sigma**2
     if bg_static is not None:  # the static span measured the whole gyro bias at that time
-        S = static_gyro_bias_cov(static_f_b, lat, cfg.static_span_s, n.arw, n.bg_sigma, n.bg_tau_s)
+        given = cfg.heading_deg is not None  # the heading at rest: _static_gyro_bias took all of ω_ie out
+        east_b = euler_to_C_b_l(roll, pitch, heading)[0] if given else None  # row 0 of C_b_l: east in body
+        S = static_gyro_bias_cov(static_f_b, lat, cfg.static_span_s, n.arw, n.bg_sigma, n.bg_tau_s,
+                                 hs if given else None, east_b)
         if "bg_ton" in layout:  # bg_ton holds the estimate of ton + GM: δbg_ton = −δbg_gm − ε
             gm = P[layout["bg"], layout["bg"]]
             P[layout["bg_ton"], layout["bg_ton"]] = S + gm
