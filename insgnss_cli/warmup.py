@@ -137,19 +137,22 @@ def warm_gnss(folder: Path, filters_done: Callable[[], list[str]]) -> list[str]:
 def warm(folder: Path, cores: int = 1) -> list[str]:
     """Run every compiled path once in ``folder``; the steps done. With two cores or more the
     filters (:func:`warm_filters`) compile in a second process beside the GNSS side
-    (:func:`warm_gnss`); numba's cache files are written under a lock (numba_cache.lock_cache_files)."""
+    (:func:`warm_gnss`), when numba's cache files can be written under a lock
+    (numba_cache.lock_cache_files); else both in this one."""
     from insgnss_cli.numba_cache import lock_cache_files
 
-    lock_cache_files()
-    if cores < 2:
+    if cores < 2 or not lock_cache_files():  # without the lock (no fcntl) one process writes the cache
         return warm_gnss(folder, lambda: warm_filters(folder / "filters"))
-    child = subprocess.Popen([sys.executable, "-m", "insgnss_cli.warmup", "--filters", str(folder / "filters")],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = folder / "filters.log"  # a file, not a pipe: the child never waits for this process to read
+    with open(log, "w") as err:
+        child = subprocess.Popen([sys.executable, "-m", "insgnss_cli.warmup", "--filters", str(folder / "filters")],
+                                 stdout=subprocess.PIPE, stderr=err, text=True)
 
     def filters_done() -> list[str]:
-        out, err = child.communicate()
+        out, _ = child.communicate()
         if child.returncode != 0:
-            raise RuntimeError(f"the warm-up of the filters failed (exit {child.returncode}):\n{err.strip()}")
+            raise RuntimeError(f"the warm-up of the filters failed (exit {child.returncode}):\n"
+                               f"{log.read_text().strip()}")
         return out.strip().splitlines()[-1].split(", ")
 
     try:
