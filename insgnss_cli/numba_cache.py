@@ -123,7 +123,6 @@ def start_numba() -> None:
             pass
 
 
-
 def _locked(method, mode: int):
     """``method`` of numba's cache file object run under ``fcntl.flock(mode)`` on a lock file in
     its cache folder (unlocked when the lock file cannot be opened: a read-only cache)."""
