@@ -45,28 +45,30 @@ DONE = "warm-up.txt"  # written into the cache folder when the warm-up has finis
 
 
 def write_rest_text(folder: Path) -> tuple[Path, Path]:
-    """KF-GINS IMU and GNSS text of a level IMU at rest, facing north (FRD = NED): the increments of
-    the specific force (0, 0, −g) and of the Earth's rate (ω cos φ, 0, −ω sin φ), with a little noise,
-    and a fix at the same place every second."""
+    """KF-GINS IMU and GNSS text (simulate/kf_gins_writer.py) of a level IMU at rest facing north:
+    the increments of the specific force (0, 0, g) and of the Earth's rate ω (0, cos φ, sin φ) in
+    the body frame (x right, y forward, z up), with a little noise, and a fix at the same place
+    every second."""
     import numpy as np
 
+    from insgnss_cli import GPS_WEEK_S
     from insgnss_cli.nav.earth import OMEGA_IE, normal_gravity
+    from insgnss_cli.simulate.kf_gins_writer import write_kf_gins_gnss, write_kf_gins_imu
 
     lat = np.radians(LAT_DEG)
     dt = 1.0 / IMU_HZ
     n = int(REST_S * IMU_HZ)
     rng = np.random.default_rng(1)
-    w = np.array([OMEGA_IE * np.cos(lat), 0.0, -OMEGA_IE * np.sin(lat)])
-    f = np.array([0.0, 0.0, -float(normal_gravity(lat, H_M))])
-    dtheta = w * dt + rng.normal(0.0, 2e-6, (n, 3))
-    dvel = f * dt + rng.normal(0.0, 2e-4, (n, 3))
-    t = SOW0 + dt * np.arange(n)
+    w_b = OMEGA_IE * np.array([0.0, np.cos(lat), np.sin(lat)])
+    f_b = np.array([0.0, 0.0, float(normal_gravity(lat, H_M))])
+    t0 = GPS_WEEK * GPS_WEEK_S + SOW0
     imu, gnss = folder / "rest_imu.txt", folder / "rest_gnss.txt"
-    np.savetxt(imu, np.column_stack((t, dtheta, dvel)), fmt="%.9f %.10e %.10e %.10e %.10e %.10e %.10e")
-    t_fix = SOW0 + np.arange(1.0, REST_S)
-    fixes = np.column_stack((t_fix, np.full(t_fix.size, LAT_DEG), np.full(t_fix.size, 7.69), np.full(t_fix.size, H_M),
-                             np.full((t_fix.size, 3), 0.02)))
-    np.savetxt(gnss, fixes, fmt="%.9f %.10f %.10f %.4f %.4f %.4f %.4f")
+    write_kf_gins_imu(imu, t0 + dt * np.arange(n), w_b * dt + rng.normal(0.0, 2e-6, (n, 3)),
+                      f_b * dt + rng.normal(0.0, 2e-4, (n, 3)))
+    t_fix = t0 + np.arange(1.0, REST_S)
+    k = t_fix.size
+    write_kf_gins_gnss(gnss, t_fix, np.full(k, lat), np.full(k, np.radians(7.69)), np.full(k, H_M),
+                       np.full((k, 3), 0.02))
     return imu, gnss
 
 
